@@ -1,0 +1,1 @@
+"""The DQN autonomous vehicle: Q-networks, whole-trial replay memory, targets, learners."""

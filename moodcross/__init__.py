@@ -1,0 +1,1 @@
+"""The study application: configuration, protocol, runner, records, analysis, report, CLI."""
