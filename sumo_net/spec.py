@@ -1,0 +1,347 @@
+"""Network specs: a small TOML file beside a `.net.xml` naming the two cars' routes, the AV's
+FAST/SLOW speeds, the vehicle types and the trial's timing; loading one checks it against the
+network with sumolib and derives the crossing's geometry.
+
+Everything positional is an *arc length* along a car's route (m, 0 at the start of the route's
+first lane), and from it the paper's "position along the axis": the signed distance to the
+conflict point (negative before it).
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import sumolib
+from sumolib.geomhelper import intersectsAtLengths2D, polyLength
+
+from sumo_net.errors import NetworkError
+from sumo_net.netbuild import NETWORKS_DIR
+
+DEFAULT_NETWORK = "crossing"
+_MERGE_TOLERANCE = 1.0  # m: crossings this close to a merge point are the merge itself
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleSpec:
+    """One car: its route (edge IDs) and its deterministic SUMO vehicle type."""
+
+    route: tuple[str, ...]
+    accel: float = 3.0  # m/s^2
+    decel: float = 6.0  # m/s^2
+    length: float = 4.5  # m
+    width: float = 1.8  # m
+    max_speed: float = 16.0  # m/s
+
+
+@dataclass(frozen=True, slots=True)
+class RoutePath:
+    """The lanes a car drives through, internal (junction) lanes included, in order."""
+
+    lanes: tuple[str, ...]
+    offsets: tuple[float, ...]  # arc length at the start of each lane, m
+    length: float  # arc length of the route's end, m
+
+    def arc(self, lane_index: int, lane_pos: float) -> float:
+        return self.offsets[lane_index] + lane_pos
+
+    def locate(self, arc: float) -> tuple[str, float]:
+        """The lane and lane position at `arc` (clamped to the route)."""
+        arc = min(max(arc, 0.0), self.length)
+        index = max(i for i, start in enumerate(self.offsets) if start <= arc)
+        return self.lanes[index], arc - self.offsets[index]
+
+
+@dataclass(frozen=True, slots=True)
+class NetworkSpec:
+    """A loaded, validated network spec and the crossing geometry derived from it."""
+
+    name: str
+    net_file: Path
+    route_file: Path | None
+    step_length: float  # s
+    max_trial_time: float  # s
+    fast_speed: float  # m/s
+    slow_speed: float  # m/s
+    av: VehicleSpec
+    human: VehicleSpec
+    # derived from the net
+    av_path: RoutePath
+    human_path: RoutePath
+    junction: str
+    conflict_xy: tuple[float, float]
+    av_conflict: float  # arc of the conflict point on the AV's route
+    human_conflict: float
+    av_stopline: float  # arc of the AV's stop line (end of its approach lane)
+    human_stopline: float
+    tls: str | None  # traffic light at the junction, if any
+
+    @property
+    def decision_positions(self) -> tuple[float, float, float]:
+        """The AV's decision points as arcs: start, half-way to the stop line, the stop line."""
+        start = self.av.length
+        return start, (start + self.av_stopline) / 2.0, self.av_stopline
+
+    def describe(self) -> str:
+        start, mid, stop = self.decision_positions
+        rows = [
+            f"network      {self.name} ({self.net_file})",
+            f"junction     {self.junction}" + (f" (traffic light {self.tls})" if self.tls else ""),
+            f"conflict     x={self.conflict_xy[0]:.2f} y={self.conflict_xy[1]:.2f}",
+            f"AV route     {','.join(self.av.route)}: {self.av_path.length:.1f} m, conflict at "
+            f"{self.av_conflict:.1f} m",
+            f"human route  {','.join(self.human.route)}: {self.human_path.length:.1f} m, "
+            f"conflict at {self.human_conflict:.1f} m",
+            f"decisions    start {start:.1f} m, mid {mid:.1f} m, stopline {stop:.1f} m "
+            f"(signed to conflict: {start - self.av_conflict:.1f}, {mid - self.av_conflict:.1f}, "
+            f"{stop - self.av_conflict:.1f} m)",
+            f"AV speeds    FAST {self.fast_speed:g} m/s, SLOW {self.slow_speed:g} m/s",
+            f"timing       step {self.step_length:g} s, max trial {self.max_trial_time:g} s",
+        ]
+        return "\n".join(rows)
+
+
+_TOP_KEYS = {"net", "routes", "step_length", "max_trial_time", "fast_speed", "slow_speed",
+             "av", "human"}
+_VEHICLE_KEYS = {f.name for f in fields(VehicleSpec)}
+
+
+def load_network(
+    source: str | Path | None = None,
+    *,
+    av_route: Sequence[str] | None = None,
+    human_route: Sequence[str] | None = None,
+) -> NetworkSpec:
+    """Load a network: a shipped name (default "crossing"), a spec `.toml`, or a bare
+    `.net.xml` (then both routes must be given; everything else takes the defaults)."""
+    source = DEFAULT_NETWORK if source is None else source
+    path = Path(source)
+    if path.suffix == "" and not path.exists():
+        path = NETWORKS_DIR / str(source) / f"{source}.toml"
+        if not path.exists():
+            shipped = sorted(p.name for p in NETWORKS_DIR.iterdir() if p.is_dir())
+            raise NetworkError(f"unknown network {str(source)!r}; shipped: {', '.join(shipped)}"
+                               " (or give a spec .toml or a .net.xml path)")
+    if not path.exists():
+        raise NetworkError(f"{path}: file not found")
+    if path.name.endswith(".net.xml"):
+        if not av_route or not human_route:
+            raise NetworkError(f"{path}: a bare .net.xml needs --av-route and --human-route")
+        raw: dict[str, Any] = {"net": path.name, "av": {"route": list(av_route)},
+                               "human": {"route": list(human_route)}}
+    else:
+        try:
+            raw = tomllib.loads(path.read_text(encoding="utf-8"))
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+            raise NetworkError(f"{path}: invalid TOML: {exc}") from None
+        if av_route:
+            raw.setdefault("av", {})["route"] = list(av_route)
+        if human_route:
+            raw.setdefault("human", {})["route"] = list(human_route)
+    return _build(path, raw)
+
+
+def _build(path: Path, raw: Mapping[str, Any]) -> NetworkSpec:
+    where = path.name
+    _refuse_unknown(where, raw, _TOP_KEYS, "")
+    if "net" not in raw:
+        raise NetworkError(f"{where}: missing key 'net' (the .net.xml file)")
+    net_file = (path.parent / str(raw["net"])).resolve()
+    route_file = (path.parent / str(raw["routes"])).resolve() if raw.get("routes") else None
+    for f in (net_file, route_file):
+        if f is not None and not f.exists():
+            raise NetworkError(f"{where}: file not found: {f}")
+    step = _number(where, raw, "step_length", 0.1, low=1e-3, high=1.0)
+    max_time = _number(where, raw, "max_trial_time", 60.0, low=1.0, high=3600.0)
+    fast = _number(where, raw, "fast_speed", 14.0, low=0.1, high=70.0)
+    slow = _number(where, raw, "slow_speed", 7.0, low=0.1, high=70.0)
+    if slow >= fast:
+        raise NetworkError(f"{where}: 'slow_speed' must be < 'fast_speed' (got {slow} >= {fast})")
+    av = _vehicle(where, raw, "av")
+    human = _vehicle(where, raw, "human")
+    if fast > av.max_speed:
+        raise NetworkError(f"{where}: 'fast_speed' {fast} exceeds 'av.max_speed' {av.max_speed}")
+    net = _read_net(net_file)
+    if not any(e.getFunction() == "internal" for e in net.getEdges(withInternal=True)):
+        raise NetworkError(f"{net_file.name}: the net has no internal links (built with "
+                           "--no-internal-links?): SUMO could never detect a collision on "
+                           "the junction")
+    av_path = _route_path(where, net, "av", av.route)
+    human_path = _route_path(where, net, "human", human.route)
+    geo = _conflict(where, net, av_path, human_path)
+    spec = NetworkSpec(
+        name=path.stem.removesuffix(".net"), net_file=net_file, route_file=route_file,
+        step_length=step, max_trial_time=max_time, fast_speed=fast, slow_speed=slow,
+        av=av, human=human, av_path=av_path, human_path=human_path, **geo,
+    )
+    if spec.decision_positions[1] >= spec.av_stopline or av.length >= spec.av_stopline:
+        raise NetworkError(f"{where}: the AV's approach to its stop line is too short "
+                           f"({spec.av_stopline:.1f} m for a {av.length} m car)")
+    return spec
+
+
+def _refuse_unknown(where: str, raw: Mapping[str, Any], known: set[str], prefix: str) -> None:
+    import difflib
+
+    for key in raw:
+        if key not in known:
+            hint = difflib.get_close_matches(key, sorted(known), n=1)
+            did = f"; did you mean '{prefix}{hint[0]}'?" if hint else ""
+            raise NetworkError(f"{where}: unknown key '{prefix}{key}'{did} "
+                               f"valid: {', '.join(sorted(known))}")
+
+
+def _number(where: str, raw: Mapping[str, Any], key: str, default: float, *, low: float,
+            high: float, prefix: str = "") -> float:
+    value = raw.get(key, default)
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise NetworkError(f"{where}: '{prefix}{key}' must be a number (got {value!r})")
+    if not low <= value <= high or math.isnan(value):
+        raise NetworkError(f"{where}: '{prefix}{key}' must be in [{low:g}, {high:g}] "
+                           f"(got {value})")
+    return float(value)
+
+
+def _vehicle(where: str, raw: Mapping[str, Any], which: str) -> VehicleSpec:
+    table = raw.get(which)
+    if not isinstance(table, Mapping):
+        raise NetworkError(f"{where}: missing table [{which}] with its 'route'")
+    _refuse_unknown(where, table, _VEHICLE_KEYS, f"{which}.")
+    route = table.get("route")
+    if (not isinstance(route, list) or not route
+            or not all(isinstance(e, str) and e for e in route)):
+        raise NetworkError(f"{where}: '{which}.route' must be a non-empty list of edge IDs "
+                           f"(got {route!r})")
+    default = VehicleSpec(route=())
+    values = {k: _number(where, table, k, getattr(default, k), low=0.1, high=100.0,
+                         prefix=f"{which}.")
+              for k in ("accel", "decel", "length", "width", "max_speed")}
+    return VehicleSpec(route=tuple(route), **values)
+
+
+def _read_net(net_file: Path) -> sumolib.net.Net:
+    try:
+        return sumolib.net.readNet(str(net_file), withInternal=True)
+    except Exception as exc:  # sumolib raises SAX errors, KeyErrors, ... for broken files
+        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise NetworkError(f"{net_file.name}: not a readable SUMO network: {reason}") from None
+
+
+def _route_path(where: str, net: sumolib.net.Net, who: str,
+                route: tuple[str, ...]) -> RoutePath:
+    edges = []
+    for edge_id in route:
+        if not net.hasEdge(edge_id):
+            raise NetworkError(f"{where}: {who} route: edge '{edge_id}' does not exist in the net")
+        edge = net.getEdge(edge_id)
+        if edge.getFunction() == "internal":
+            raise NetworkError(f"{where}: {who} route: '{edge_id}' is an internal edge")
+        edges.append(edge)
+    # Lane-change mode 0 keeps a car on its lane, so pick lanes that connect straight through,
+    # starting from the rightmost lane of the first edge that can reach the next edge.
+    lanes: list[Any] = []
+    for start in edges[0].getLanes():
+        lanes = _follow(net, start, edges)
+        if lanes:
+            break
+    if not lanes:
+        broken = next(f"'{a.getID()}' -> '{b.getID()}'" for a, b in zip(edges, edges[1:])
+                      if b not in a.getOutgoing())
+        raise NetworkError(f"{where}: {who} route is not connected: no lane leads {broken}")
+    offsets, arc = [], 0.0
+    for lane in lanes:
+        offsets.append(arc)
+        arc += lane.getLength()
+    return RoutePath(tuple(lane.getID() for lane in lanes), tuple(offsets), arc)
+
+
+def _follow(net: sumolib.net.Net, start: Any, edges: list[Any]) -> list[Any]:
+    """Lanes from `start` along `edges`, through each connection's internal lanes, or []."""
+    lanes = [start]
+    lane = start
+    for nxt in edges[1:]:
+        conns = [c for c in lane.getOutgoing() if c.getToLane().getEdge() is nxt]
+        if not conns:
+            return []
+        via = conns[0].getViaLaneID()
+        while via:  # a junction with an internal junction chains several internal lanes
+            via_lane = net.getLane(via)
+            lanes.append(via_lane)
+            inner = [c for c in via_lane.getOutgoing() if c.getViaLaneID()]
+            via = inner[0].getViaLaneID() if inner else ""
+        lane = conns[0].getToLane()
+        lanes.append(lane)
+    return lanes
+
+
+def _conflict(where: str, net: sumolib.net.Net, av: RoutePath,
+              human: RoutePath) -> dict[str, Any]:
+    """Find the one point where the two routes cross (or merge) from the lane geometry."""
+    shared = [lane for lane in av.lanes if lane in human.lanes]
+    points: list[tuple[float, float, tuple[float, float]]] = []  # (av arc, human arc, xy)
+    for ia, a_id in enumerate(av.lanes):
+        a = net.getLane(a_id)
+        a_shape = a.getShape()
+        a_scale = a.getLength() / max(polyLength(a_shape), 1e-9)
+        for ih, h_id in enumerate(human.lanes):
+            if a_id == h_id:
+                continue
+            h = net.getLane(h_id)
+            h_shape = h.getShape()
+            h_scale = h.getLength() / max(polyLength(h_shape), 1e-9)
+            for d in intersectsAtLengths2D(a_shape, h_shape):
+                xy = sumolib.geomhelper.positionAtShapeOffset(a_shape, d)
+                dh = sumolib.geomhelper.polygonOffsetWithMinimumDistanceToPoint(xy, h_shape)
+                points.append((av.arc(ia, d * a_scale), human.arc(ih, dh * h_scale), tuple(xy)))
+    if shared:
+        first = shared[0]
+        if av.lanes.index(first) == 0 or human.lanes.index(first) == 0:
+            raise NetworkError(f"{where}: the routes share their first lane '{first}': "
+                               "they diverge, they do not cross or merge")
+        xy = tuple(net.getLane(first).getShape()[0])
+        merge = (av.offsets[av.lanes.index(first)], human.offsets[human.lanes.index(first)], xy)
+        points = [p for p in points if math.dist(p[2], xy) > _MERGE_TOLERANCE]
+        if points:
+            raise NetworkError(f"{where}: the routes both cross and merge; exactly one conflict "
+                               "point is supported")
+        points = [merge]
+    unique: list[tuple[float, float, tuple[float, float]]] = []
+    for p in sorted(points):
+        if not unique or math.dist(unique[-1][2], p[2]) > _MERGE_TOLERANCE:
+            unique.append(p)
+    if not unique:
+        raise NetworkError(f"{where}: the AV route and the human route never meet")
+    if len(unique) > 1:
+        where_xy = "; ".join(f"({p[2][0]:.1f}, {p[2][1]:.1f})" for p in unique)
+        raise NetworkError(f"{where}: the routes meet at {len(unique)} points ({where_xy}); "
+                           "exactly one conflict point is supported")
+    av_arc, human_arc, xy = unique[0]
+    av_stop, node = _stopline(net, av, av_arc)
+    human_stop, _ = _stopline(net, human, human_arc)
+    kind = node.getType()
+    if kind == "unregulated":
+        raise NetworkError(f"{where}: junction '{node.getID()}' is 'unregulated': SUMO never "
+                           "detects collisions there; rebuild it as 'priority'")
+    return {"junction": node.getID(), "conflict_xy": (float(xy[0]), float(xy[1])),
+            "av_conflict": av_arc, "human_conflict": human_arc, "av_stopline": av_stop,
+            "human_stopline": human_stop,
+            "tls": node.getTLSID() if kind.startswith("traffic_light") else None}
+
+
+def _stopline(net: sumolib.net.Net, path: RoutePath, arc: float) -> tuple[float, Any]:
+    """The end of the last normal lane before `arc` and the junction that follows it."""
+    index = max(i for i, start in enumerate(path.offsets) if start <= arc)
+    if path.offsets[index] == arc and index > 0:
+        index -= 1  # a merge point is the start of a lane: the junction lies before it
+    while index > 0 and path.lanes[index].startswith(":"):
+        index -= 1
+    lane = net.getLane(path.lanes[index])
+    if index + 1 >= len(path.lanes) or not path.lanes[index + 1].startswith(":"):
+        raise NetworkError(f"{lane.getEdge().getID()}: the net has no internal links at the "
+                           "conflict (built with --no-internal-links?): SUMO could never "
+                           "detect a collision on the junction")
+    return path.offsets[index] + lane.getLength(), lane.getEdge().getToNode()

@@ -1,0 +1,348 @@
+"""The one libsumo simulation of this process: one trial of two cars at one crossing.
+
+A `World` starts SUMO once and resets it for every trial with `load()` and an explicit seed
+(~3 ms, bit-for-bit reproducible). Per simulation step it applies the AV's target speed and
+the human driver's command, steps SUMO and reports a `Snapshot`.
+
+SUMO facts this relies on (see shared/SUMO_NOTES.md): junction collisions are only detected
+with `--collision.check-junctions`; cars only ever meet on the junction when right of way is
+taken away (speedMode 38: keep accel/decel limits, ignore right of way and red lights); SUMO
+has no reverse, so reversing is emulated with `moveTo`; libsumo silently replaces a running
+simulation when started twice, so this module refuses a second open world.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterator
+
+import libsumo
+
+from drivers.base import CommandKind, DriverCommand, DriverView
+from sumo_net.errors import NetworkError
+from sumo_net.spec import NetworkSpec, VehicleSpec
+
+AV, HUMAN = "av", "human"
+_SUMO_ERRORS = (libsumo.TraCIException, libsumo.FatalTraCIError)
+# Speed modes: 38 = keep the vType's accel/decel, ignore right of way and red lights, so the
+# two cars can really meet on the junction; 31 = SUMO's own safe driving (the `sumo` driver).
+_FREE_MODE, _SUMO_MODE = 38, 31
+DECISION_POINTS = ("start", "mid", "stopline")
+
+
+@dataclass(frozen=True, slots=True)
+class Snapshot:
+    """The state after a simulation step. Distances are signed, to the conflict point (m)."""
+
+    time: float  # s since the trial started
+    av_pos: float
+    human_pos: float
+    av_speed: float  # m/s
+    human_speed: float  # m/s, negative while reversing
+    av_done: bool  # reached the end of its route
+    human_done: bool
+    crashed: bool
+    timed_out: bool
+    event: str | None  # the decision point the AV passed in this step ("mid", "stopline")
+
+    @property
+    def over(self) -> bool:
+        return self.crashed or self.timed_out or (self.av_done and self.human_done)
+
+
+class _Car:
+    """Bookkeeping for one of our two cars; SUMO is asked only for lane, position and speed."""
+
+    __slots__ = ("vid", "vtype", "path", "conflict", "offsets", "arc", "speed", "done",
+                 "finish_time", "reversing", "mode", "last")
+
+    def __init__(self, vid: str, vtype: VehicleSpec, path, conflict: float) -> None:
+        self.vid, self.vtype, self.path, self.conflict = vid, vtype, path, conflict
+        self.offsets = dict(zip(path.lanes, path.offsets))
+
+    def reset(self) -> None:
+        self.arc = self.vtype.length
+        self.speed = 0.0
+        self.done = False
+        self.finish_time: float | None = None
+        self.reversing = False
+        self.mode = _FREE_MODE
+        self.last: object = None  # the last speed command sent, to skip repeats
+
+    def read(self) -> None:
+        vid = self.vid
+        if not self.reversing:
+            self.arc = self.offsets[libsumo.vehicle.getLaneID(vid)] + \
+                libsumo.vehicle.getLanePosition(vid)
+            self.speed = libsumo.vehicle.getSpeed(vid)
+
+    def set_speed(self, speed: float) -> None:
+        if speed != self.last:
+            libsumo.vehicle.setSpeed(self.vid, speed)
+            self.last = speed
+
+
+_open_world: World | None = None
+
+
+class World:
+    """The libsumo simulation of one crossing. Only one may be open per process."""
+
+    def __init__(self, spec: NetworkSpec) -> None:
+        global _open_world
+        if _open_world is not None:
+            raise NetworkError(
+                "a moodcross world is already open in this process: libsumo runs one "
+                "simulation per process and a second start would silently replace the first; "
+                "close() it first, or run each world in its own process (for gymnasium: "
+                "vectorization_mode='async')")
+        self.spec = spec
+        self.dt = spec.step_length
+        self._tmp = tempfile.TemporaryDirectory(prefix="moodcross-")
+        additional = Path(self._tmp.name) / "cars.add.xml"
+        additional.write_text(_additional_xml(spec), encoding="utf-8")
+        background = ["-r", str(spec.route_file)] if spec.route_file else []
+        self._args = [
+            "-n", str(spec.net_file), *background, "--additional-files", str(additional),
+            "--step-length", repr(spec.step_length),
+            "--collision.check-junctions", "true", "--collision.action", "warn",
+            "--collision.mingap-factor", "0", "--time-to-teleport", "-1",
+            "--no-step-log", "true", "--no-warnings", "true",
+            "--emergencydecel.warning-threshold", "1000",
+        ]
+        self.av = _Car(AV, spec.av, spec.av_path, spec.av_conflict)
+        self.human = _Car(HUMAN, spec.human, spec.human_path, spec.human_conflict)
+        self._clear = (spec.av.length + spec.human.width / 2, spec.human.length + spec.av.width / 2)
+        try:
+            with _sumo_errors(spec):
+                libsumo.start(["sumo", *self._args, "--seed", "0"])
+        except NetworkError:
+            _close_quietly()
+            self._tmp.cleanup()
+            raise
+        _open_world = self
+        self._started = False
+        self._events = spec.decision_positions[1:]
+
+    # -- trial lifecycle -------------------------------------------------------------------
+
+    def reset(self, seed: int) -> Snapshot:
+        """Start a new trial from a fresh simulation state seeded with `seed`."""
+        self._check_open()
+        with _sumo_errors(self.spec):
+            libsumo.load([*self._args, "--seed", str(int(seed))])
+            for car, route in ((self.av, "av_route"), (self.human, "human_route")):
+                lane = car.path.lanes[0]
+                libsumo.vehicle.add(car.vid, route, typeID=f"{car.vid}_type", depart="0",
+                                    departLane=lane.rsplit("_", 1)[1],
+                                    departPos=repr(car.vtype.length), departSpeed="0")
+                libsumo.vehicle.setSpeedMode(car.vid, _FREE_MODE)
+                libsumo.vehicle.setLaneChangeMode(car.vid, 0)
+            if self.spec.tls:
+                libsumo.trafficlight.setProgram(self.spec.tls, "off")
+        self.av.reset()
+        self.human.reset()
+        self.av.set_speed(0.0)
+        self.human.set_speed(0.0)
+        self._time = 0.0
+        self._next_event = 0
+        self._crashed = False
+        self._last = self._snapshot(None)
+        return self._last
+
+    def set_av_target(self, speed: float) -> None:
+        """The AV's command: drive towards `speed` (m/s) at its accel/decel; 0 is BRAKE."""
+        if not self.av.done:
+            self.av.set_speed(float(speed))
+
+    def human_view(self) -> DriverView:
+        """What the human driver perceives now (from the last snapshot)."""
+        av, hu, snap = self.av, self.human, self._last
+        return DriverView(
+            time=snap.time, dt=self.dt, own_distance=snap.human_pos, own_speed=hu.speed,
+            other_distance=snap.av_pos, other_speed=av.speed,
+            route_length=hu.path.length, route_position=hu.arc,
+            stopline_distance=self.spec.human_stopline - hu.conflict,
+            clear_distance=self._clear[0],
+            other_crossed=av.done or snap.av_pos > self._clear[0], other_finished=av.done)
+
+    def step(self, human: DriverCommand) -> Snapshot:
+        """Apply the human's command, advance one simulation step, report the new state."""
+        if not self.human.done:
+            self._apply_human(human)
+        try:
+            libsumo.simulationStep()
+        except _SUMO_ERRORS as exc:
+            raise NetworkError(f"{self.spec.name}: SUMO failed at t={self._time:.1f} s: "
+                               f"{exc}") from None
+        self._time = libsumo.simulation.getTime()
+        arrived = libsumo.simulation.getArrivedIDList()
+        for car in (self.av, self.human):
+            if car.done:
+                continue
+            if car.vid in arrived:
+                car.done, car.finish_time = True, self._time
+                car.arc, car.speed, car.reversing = car.path.length, 0.0, False
+            else:
+                car.read()
+        if not self._crashed:
+            self._crashed = self._detect_crash()
+        event = None
+        if self._next_event < len(self._events) and self.av.arc >= self._events[self._next_event]:
+            event = DECISION_POINTS[1 + self._next_event]
+            self._next_event += 1
+        self._last = self._snapshot(event)
+        return self._last
+
+    def close(self) -> None:
+        global _open_world
+        if _open_world is self:
+            libsumo.close()
+            _open_world = None
+            self._tmp.cleanup()
+
+    def __enter__(self) -> World:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    @property
+    def av_finish_time(self) -> float | None:
+        return self.av.finish_time
+
+    @property
+    def human_finish_time(self) -> float | None:
+        return self.human.finish_time
+
+    # -- internals ---------------------------------------------------------------------------
+
+    def _check_open(self) -> None:
+        if _open_world is not self:
+            raise NetworkError("this world is closed")
+
+    def _snapshot(self, event: str | None) -> Snapshot:
+        av, hu = self.av, self.human
+        finished = av.done and hu.done
+        return Snapshot(
+            time=self._time, av_pos=av.arc - av.conflict, human_pos=hu.arc - hu.conflict,
+            av_speed=av.speed, human_speed=hu.speed, av_done=av.done, human_done=hu.done,
+            crashed=self._crashed,
+            timed_out=not (self._crashed or finished)
+            and self._time >= self.spec.max_trial_time - 1e-9,
+            event=event)
+
+    def _apply_human(self, cmd: DriverCommand) -> None:
+        car = self.human
+        kind = cmd.kind
+        if kind is CommandKind.SUMO:
+            if car.mode != _SUMO_MODE:
+                libsumo.vehicle.setSpeedMode(car.vid, _SUMO_MODE)
+                car.mode = _SUMO_MODE
+            car.set_speed(-1.0)  # negative: hand the speed back to SUMO's model
+            return
+        if car.mode != _FREE_MODE:
+            libsumo.vehicle.setSpeedMode(car.vid, _FREE_MODE)
+            car.mode = _FREE_MODE
+        if kind is CommandKind.REVERSE and (car.reversing or car.speed <= 0.05):
+            # SUMO cannot reverse: hold the car at 0 and move it back along its own route.
+            car.set_speed(0.0)
+            car.reversing = True
+            car.arc = max(car.vtype.length, car.arc - cmd.speed * self.dt)
+            car.speed = -cmd.speed
+            lane, pos = car.path.locate(car.arc)
+            libsumo.vehicle.moveTo(car.vid, lane, pos)
+            return
+        car.reversing = False
+        # A person shifts into reverse only once stopped: until then REVERSE brakes.
+        car.set_speed(cmd.speed if kind is CommandKind.FORWARD else 0.0)
+
+    def _detect_crash(self) -> bool:
+        """A crash of the AV-human pair: SUMO's junction collision, or a footprint overlap
+        SUMO missed (it can miss corner clips at low speed; shared/SUMO_NOTES.md)."""
+        av, hu = self.av, self.human
+        if av.done or hu.done:
+            return False
+        for c in libsumo.simulation.getCollisions():
+            if {c.collider, c.victim} == {AV, HUMAN}:
+                return True
+        av_d, hu_d = av.arc - av.conflict, hu.arc - hu.conflict
+        margin = 1.0
+        if not (-hu.vtype.width - margin < av_d < self._clear[0] + margin
+                and -av.vtype.width - margin < hu_d < self._clear[1] + margin):
+            return False
+        return footprints_overlap(footprint(AV, av.vtype), footprint(HUMAN, hu.vtype))
+
+
+def _close_quietly() -> None:
+    try:
+        libsumo.close()
+    except _SUMO_ERRORS:
+        pass
+
+
+def footprint(vid: str, vtype: VehicleSpec) -> list[tuple[float, float]]:
+    """The car's rectangle (4 corners) from SUMO's front-bumper position and heading."""
+    x, y = libsumo.vehicle.getPosition(vid)
+    heading = math.radians(libsumo.vehicle.getAngle(vid))  # navigational: 0 north, clockwise
+    fx, fy = math.sin(heading), math.cos(heading)  # forward unit vector
+    lx, ly = -fy, fx  # left unit vector
+    bx, by = x - fx * vtype.length, y - fy * vtype.length
+    hw = vtype.width / 2
+    return [(x + lx * hw, y + ly * hw), (x - lx * hw, y - ly * hw),
+            (bx - lx * hw, by - ly * hw), (bx + lx * hw, by + ly * hw)]
+
+
+def footprints_overlap(a: list[tuple[float, float]], b: list[tuple[float, float]]) -> bool:
+    """Separating-axis test for two convex quadrilaterals."""
+    for poly in (a, b):
+        for i in range(4):
+            x1, y1 = poly[i]
+            x2, y2 = poly[(i + 1) % 4]
+            nx, ny = y2 - y1, x1 - x2
+            pa = [nx * px + ny * py for px, py in a]
+            pb = [nx * px + ny * py for px, py in b]
+            if max(pa) < min(pb) or max(pb) < min(pa):
+                return False
+    return True
+
+
+def _additional_xml(spec: NetworkSpec) -> str:
+    """vTypes (deterministic: sigma 0, no speed deviation) and the two routes."""
+    rows = ['<additional>']
+    for vid, v in ((AV, spec.av), (HUMAN, spec.human)):
+        rows.append(
+            f'    <vType id="{vid}_type" accel="{v.accel!r}" decel="{v.decel!r}" '
+            f'emergencyDecel="{max(v.decel, 9.0)!r}" length="{v.length!r}" width="{v.width!r}" '
+            f'maxSpeed="{v.max_speed!r}" minGap="0.5" sigma="0" speedFactor="1" speedDev="0" '
+            f'color="{"0,0,1" if vid == AV else "1,0,0"}"/>')
+        rows.append(f'    <route id="{vid}_route" edges="{" ".join(v.route)}"/>')
+    rows.append('</additional>')
+    return "\n".join(rows) + "\n"
+
+
+@contextmanager
+def _sumo_errors(spec: NetworkSpec) -> Iterator[None]:
+    """Turn SUMO's start/load failures into a NetworkError carrying SUMO's own reason, which
+    libsumo writes only to file descriptor 2."""
+    captured = tempfile.TemporaryFile()
+    saved = os.dup(2)
+    os.dup2(captured.fileno(), 2)
+    try:
+        yield
+    except _SUMO_ERRORS as exc:
+        os.dup2(saved, 2)
+        captured.seek(0)
+        lines = [ln.strip() for ln in captured.read().decode(errors="replace").splitlines()]
+        reasons = [ln.removeprefix("Error: ") for ln in lines if ln.startswith("Error:")]
+        reason = "; ".join(reasons) or str(exc) or type(exc).__name__
+        raise NetworkError(f"{spec.net_file.name}: SUMO refused the network: {reason}") from None
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+        captured.close()
