@@ -1,0 +1,373 @@
+"""The study configuration: every setting that can change a result, with its default.
+
+`StudyConfig` holds exactly what decides the numbers a run produces, so a resume can refuse a
+run directory whose `config.toml` differs (`diff_configs`). How a run executes (workers,
+backend, output directory) lives apart in `RunSettings`. docs/config.md explains each field
+with the paper's wording; `moodcross/default_config.toml` holds the same defaults as a file.
+
+Everything is frozen and keyword-only; change a copy with `dataclasses.replace` or
+`apply_overrides`, which validate again. One message template: `'blocks' must be >= 2 (got 1)`.
+"""
+
+from __future__ import annotations
+
+import difflib
+import json
+import math
+import os
+import re
+from collections.abc import Collection, Mapping
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any, ClassVar, NoReturn, Union
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10: the identical `tomli` backport
+    import tomli as tomllib  # type: ignore[no-redef]
+
+from moodcross.errors import ConfigError
+
+Scalar = Union[str, int, float, bool]
+FIRST_MOODS = ("balanced", "happy", "sad")
+FIRST_MODELS = ("balanced", "unaware", "aware")
+TARGETS = ("mc", "td")
+BACKENDS = ("process", "ray")
+DEFAULT_CONFIG_FILE = Path(__file__).with_name("default_config.toml")  # the defaults, commented
+
+
+def _fail(key: str, rule: str, value: object) -> NoReturn:
+    raise ConfigError(f"{key!r} must be {rule} (got {value!r})")
+
+
+def _check(obj: object, key: str, kind: type, low: float | None = None,
+           high: float | None = None, choices: tuple[str, ...] = ()) -> None:
+    """Type, then range: ints `>= low`, floats in `(low, high]` (stored as float so that
+    1 and 1.0 compare and round-trip alike), strings non-empty or one of `choices`."""
+    name = key.rpartition(".")[2]
+    value = getattr(obj, name)
+    numeric = kind is float and isinstance(value, int)
+    if isinstance(value, bool) is not (kind is bool) or not (isinstance(value, kind) or numeric):
+        # bool is an int subclass, hence the first test
+        _fail(key, {int: "an integer", float: "a number", bool: "a boolean",
+                    str: "a string"}[kind], value)
+    if kind is int and low is not None and value < low:
+        _fail(key, f">= {low:g}", value)
+    if kind is float:
+        if not (math.isfinite(value) and low < value <= high):  # type: ignore[operator]
+            _fail(key, f"in ({low:g}, {high:g}]", value)
+        object.__setattr__(obj, name, float(value))
+    if kind is str and choices and value not in choices:
+        _fail(key, f"one of {', '.join(choices)}", value)
+    if kind is str and not value.strip():
+        _fail(key, "a non-empty string", value)
+
+
+@dataclass(frozen=True, kw_only=True)
+class NetworkSettings:
+    """Which road network the trials run on ([network])."""
+
+    #: a shipped network's name, or a path to a network spec .toml or a bare .net.xml
+    #: (relative paths in a config file are relative to that file)
+    spec: str = "crossing"
+    av_route: tuple[str, ...] = ()  # AV route edge ids; only for a bare .net.xml
+    human_route: tuple[str, ...] = ()  # human route edge ids; only for a bare .net.xml
+
+    def __post_init__(self) -> None:
+        _check(self, "network.spec", str)
+        for name in ("av_route", "human_route"):
+            route = getattr(self, name)
+            if not isinstance(route, (list, tuple)) or not all(
+                    isinstance(edge, str) and edge for edge in route):
+                _fail(f"network.{name}", "a list of edge ids", route)
+            object.__setattr__(self, name, tuple(route))
+        if (self.av_route or self.human_route) and not self.spec.endswith(".net.xml"):
+            raise ConfigError("'network.av_route' and 'network.human_route' are only used with "
+                              f"a bare .net.xml (got network.spec {self.spec!r})")
+        if bool(self.av_route) != bool(self.human_route):
+            raise ConfigError("'network.av_route' and 'network.human_route' must be given "
+                              f"together (got {list(self.av_route)}, {list(self.human_route)})")
+
+
+@dataclass(frozen=True, kw_only=True)
+class DriverSettings:
+    """The simulated human driver ([driver] and [driver.params])."""
+
+    #: entry-point name in group moodcross.drivers (mood, mood-blind, ...) or "module:factory"
+    name: str = "mood"
+    #: parameters for the driver's factory; pass a mapping, stored as sorted (key, value)
+    #: pairs so the config stays frozen and hashable (read with dict(params))
+    params: tuple[tuple[str, Scalar], ...] = ()
+
+    def __post_init__(self) -> None:
+        _check(self, "driver.name", str)
+        raw: Any = self.params
+        try:
+            pairs = dict(raw.items() if isinstance(raw, Mapping) else raw)
+        except (TypeError, ValueError):
+            _fail("driver.params", "a table of parameters", raw)
+        for key, value in pairs.items():
+            if not isinstance(key, str) or not key:
+                _fail("driver.params", "keyed by non-empty strings", key)
+            if not isinstance(value, (str, int, float)) or (
+                    isinstance(value, float) and not math.isfinite(value)):
+                _fail(f"driver.params.{key}", "a string, a finite number or a boolean", value)
+        object.__setattr__(self, "params", tuple(sorted(pairs.items())))
+
+
+@dataclass(frozen=True, kw_only=True)
+class AgentSettings:
+    """The AV's two DQN learners, music-unaware and music-aware ([agent]); paper III-D."""
+
+    gamma: float = 0.9  # discount factor, (0, 1]; paper: "set to gamma = 0.9"
+    hidden: int = 32  # units in each of the two hidden ReLU layers, >= 1; paper: 32
+    learning_rate: float = 1e-3  # optimizer step, (0, 1]; not given in the paper
+    replay_trials: int = 20  # whole trials resampled after each trial, >= 1; paper: 20
+    iterations: int = 100  # training iterations on them after each trial, >= 0; paper: 100
+    #: regression target: "mc" fits Q(s_i, a_i) to gamma^(T-i) * r_T as the paper writes;
+    #: "td" fits r + gamma * max Q_target(s', .) with a target network
+    target: str = "mc"
+    target_sync: int = 100  # iterations between target-network syncs, >= 1; "td" only
+    shared_init: bool = True  # both models' initial weights from one seed
+
+    def __post_init__(self) -> None:
+        _check(self, "agent.gamma", float, 0.0, 1.0)
+        _check(self, "agent.hidden", int, 1)
+        _check(self, "agent.learning_rate", float, 0.0, 1.0)
+        _check(self, "agent.replay_trials", int, 1)
+        _check(self, "agent.iterations", int, 0)
+        _check(self, "agent.target", str, choices=TARGETS)
+        _check(self, "agent.target_sync", int, 1)
+        _check(self, "agent.shared_init", bool)
+
+
+@dataclass(frozen=True, kw_only=True)
+class StudyConfig:
+    """Everything that decides a study's results (the TOML file's top-level keys); paper III."""
+
+    SECTIONS: ClassVar[dict[str, type]] = {
+        "network": NetworkSettings, "driver": DriverSettings, "agent": AgentSettings}
+
+    seed: int = 0  # root seed, >= 0; every random stream is keyed from it (moodcross.seeds)
+    participants: int = 22  # simulated participants, >= 1; paper: 22
+    blocks: int = 16  # blocks per participant, >= 2, even (moods alternate); paper: 16
+    trials_per_block: int = 12  # recorded trials per block, >= 1; paper: 12
+    #: leading blocks of uniformly random exploration, >= 1 and < blocks, leaving an even
+    #: number of exploitation trials for the unaware and aware halves; paper: 8
+    explore_blocks: int = 8
+    #: unrecorded practice trials before block 1, >= 0; the paper's ~3 minutes of practice
+    warmup_trials: int = 0
+    songs_per_mood: int = 4  # songs in each mood's pool, >= 1, rotated across participants
+    #: keep training both models after each exploitation trial (paper: "At the end of each
+    #: trial"); false freezes them once exploration ends
+    train_during_exploitation: bool = True
+    first_mood: str = "balanced"  # mood of block 1: balanced (counterbalanced), happy, sad
+    first_model: str = "balanced"  # model of the first exploitation half: balanced|unaware|aware
+    network: NetworkSettings = field(default_factory=NetworkSettings)
+    driver: DriverSettings = field(default_factory=DriverSettings)
+    agent: AgentSettings = field(default_factory=AgentSettings)
+
+    def __post_init__(self) -> None:
+        _check(self, "seed", int, 0)
+        _check(self, "participants", int, 1)
+        _check(self, "blocks", int, 2)
+        if self.blocks % 2:
+            raise ConfigError(f"'blocks' must be even, as happy and sad blocks alternate "
+                              f"(got {self.blocks})")
+        _check(self, "trials_per_block", int, 1)
+        _check(self, "explore_blocks", int, 1)
+        if self.explore_blocks >= self.blocks:
+            raise ConfigError(f"'explore_blocks' must be < 'blocks' (got explore_blocks="
+                              f"{self.explore_blocks}, blocks={self.blocks})")
+        if self.exploit_trials % 2:
+            raise ConfigError(
+                "exploitation trials (blocks - explore_blocks) * trials_per_block must be even"
+                f" to split into an unaware and an aware half (got ({self.blocks} - "
+                f"{self.explore_blocks}) * {self.trials_per_block} = {self.exploit_trials})")
+        _check(self, "warmup_trials", int, 0)
+        _check(self, "songs_per_mood", int, 1)
+        _check(self, "train_during_exploitation", bool)
+        _check(self, "first_mood", str, choices=FIRST_MOODS)
+        _check(self, "first_model", str, choices=FIRST_MODELS)
+        for name, cls in self.SECTIONS.items():
+            if not isinstance(getattr(self, name), cls):
+                _fail(name, f"a {cls.__name__}", getattr(self, name))
+
+    @property
+    def exploit_trials(self) -> int:
+        return (self.blocks - self.explore_blocks) * self.trials_per_block
+
+
+@dataclass(frozen=True, kw_only=True)
+class RunSettings:
+    """How a run executes; none of it changes a result, so a resume does not compare it."""
+
+    workers: int = 0  # participants run in parallel, >= 0; 0 means os.cpu_count()
+    backend: str = "process"  # process (local pool) or ray
+    ray_address: str | None = None  # a running Ray cluster (backend ray); None starts one
+    out: Path | None = None  # run directory; None lets the CLI choose
+    resume: bool = False  # continue the run in `out`, skipping finished participants
+    force: bool = False  # replace an existing run directory instead of refusing
+    quiet: bool = False  # no progress output
+
+    def __post_init__(self) -> None:
+        _check(self, "workers", int, 0)
+        _check(self, "backend", str, choices=BACKENDS)
+        if self.ray_address is not None and self.backend != "ray":
+            raise ConfigError("'ray_address' is only used with backend 'ray' "
+                              f"(got backend {self.backend!r})")
+        if self.out is not None:
+            object.__setattr__(self, "out", Path(self.out))
+        for name in ("resume", "force", "quiet"):
+            _check(self, name, bool)
+        if self.resume and self.force:
+            raise ConfigError("'resume' and 'force' cannot both be set (resume continues the "
+                              "run directory, force replaces it)")
+
+    def worker_count(self) -> int:
+        return self.workers or os.cpu_count() or 1
+
+
+def _names(cls: type) -> list[str]:
+    return [f.name for f in fields(cls)]
+
+
+def _unknown(key: str, prefix: str, valid: list[str]) -> ConfigError:
+    close = [prefix + c for c in difflib.get_close_matches(key, valid, n=1)]
+    if not prefix and not close:  # a section's key written at the top level
+        close = [f"{s}.{key}" for s, c in StudyConfig.SECTIONS.items() if key in _names(c)]
+    hint = f"; did you mean {close[0]!r}?" if close else ";"
+    return ConfigError(f"unknown key {prefix + key!r}{hint} valid keys: {', '.join(valid)}")
+
+
+def _table(data: Any, cls: type, prefix: str) -> dict[str, Any]:
+    if not isinstance(data, dict):
+        _fail(prefix.rstrip("."), "a table", data)
+    for key in data:
+        if key not in _names(cls):
+            raise _unknown(key, prefix, _names(cls))
+    return dict(data)
+
+
+def parse_config(text: str, *, source: str = "config.toml",
+                 base_dir: Path | None = None) -> StudyConfig:
+    """A StudyConfig from TOML text. `source` starts every message; a relative path in
+    network.spec is resolved against `base_dir` when given."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{source}: invalid TOML: {exc}") from None
+    try:
+        kwargs = _table(data, StudyConfig, "")
+        for name, cls in StudyConfig.SECTIONS.items():
+            if name in kwargs:
+                kwargs[name] = cls(**_table(kwargs[name], cls, name + "."))
+        config = StudyConfig(**kwargs)
+    except ConfigError as exc:
+        raise ConfigError(f"{source}: {exc}") from None
+    spec = config.network.spec
+    is_path = spec.endswith((".toml", ".xml")) or "/" in spec or os.sep in spec
+    if base_dir is not None and is_path and not os.path.isabs(spec):
+        # a config file and the networks beside it move together; the cwd is irrelevant
+        spec = os.path.normpath(Path(base_dir).absolute() / spec)
+        config = replace(config, network=replace(config.network, spec=spec))
+    return config
+
+
+def load_config(path: Path | str | None) -> StudyConfig:
+    """The StudyConfig in a TOML file; None gives the defaults."""
+    if path is None:
+        return StudyConfig()
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such configuration file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{path}: cannot read configuration file: {exc}") from None
+    return parse_config(text, source=str(path), base_dir=path.parent)
+
+
+def apply_overrides(config: StudyConfig, **flat: Any) -> StudyConfig:
+    """A validated copy with flat overrides: study fields by name (`participants=4`), section
+    fields as `<section>_<field>` (`network_spec=...`, `agent_target="td"`). None means "not
+    given", so a CLI can pass every option; `driver_params` is merged into the existing ones."""
+    top: dict[str, Any] = {}
+    sections: dict[str, dict[str, Any]] = {name: {} for name in StudyConfig.SECTIONS}
+    study = [n for n in _names(StudyConfig) if n not in sections]
+    for key, value in flat.items():
+        section, _, name = key.partition("_")
+        if value is None:
+            continue
+        if section in sections and name in _names(StudyConfig.SECTIONS[section]):
+            sections[section][name] = value
+        elif key in study:
+            top[key] = value
+        else:
+            valid = study + [f"{s}_{n}" for s, c in StudyConfig.SECTIONS.items()
+                             for n in _names(c)]
+            raise _unknown(key, "", valid)
+    if "params" in sections["driver"]:
+        sections["driver"]["params"] = {**dict(config.driver.params),
+                                        **dict(sections["driver"]["params"])}
+    for name, changes in sections.items():
+        if changes:
+            top[name] = replace(getattr(config, name), **changes)
+    return replace(config, **top)
+
+
+def _toml_value(value: object) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, float)):
+        return repr(value)  # repr round-trips a float exactly and is valid TOML
+    if isinstance(value, str):
+        # JSON escapes are TOML escapes; non-ASCII stays literal, since TOML refuses the
+        # surrogate pairs JSON would write for it
+        return json.dumps(value, ensure_ascii=False)
+    if isinstance(value, tuple):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    raise TypeError(f"no TOML form for {value!r}")
+
+
+def _flat(config: StudyConfig) -> dict[tuple[str, str], object]:
+    """(table, key) -> value, in field order; table "" is the top level."""
+    out: dict[tuple[str, str], object] = {}
+    for name in _names(StudyConfig):
+        value = getattr(config, name)
+        if name not in StudyConfig.SECTIONS:
+            out["", name] = value
+            continue
+        out.update({(name, sub): getattr(value, sub) for sub in _names(type(value))
+                    if sub != "params"})
+        if name == "driver":
+            out.update({("driver.params", k): v for k, v in value.params})
+    return out
+
+
+def to_toml(config: StudyConfig) -> str:
+    """The resolved configuration as TOML, for a run directory; parses back to `config`."""
+    lines = ["# moodcross study configuration, every setting resolved"]
+    table = ""
+    for (where, key), value in _flat(config).items():
+        if where != table:
+            lines += ["", f"[{where}]"]
+            table = where
+        bare = re.fullmatch(r"[A-Za-z0-9_-]+", key)
+        lines.append(f"{key if bare else _toml_value(key)} = {_toml_value(value)}")
+    return "\n".join(lines) + "\n"
+
+
+def diff_configs(a: StudyConfig, b: StudyConfig, *, ignore: Collection[str] = ()) -> list[str]:
+    """Differences as `key: old -> new` lines (dotted keys, TOML-style values), e.g. to refuse
+    a resume whose configuration differs; dotted keys in `ignore` are skipped."""
+    def dotted(flat: dict[tuple[str, str], object]) -> dict[str, str]:
+        return {f"{t}.{k}" if t else k: _toml_value(v) for (t, k), v in flat.items()}
+
+    old, new = dotted(_flat(a)), dotted(_flat(b))
+    out = []
+    for key in list(old) + [k for k in new if k not in old]:
+        # the written forms are compared, because 1, 1.0 and true are different settings
+        if key not in ignore and old.get(key) != new.get(key):
+            out.append(f"{key}: {old.get(key, '(unset)')} -> {new.get(key, '(unset)')}")
+    return out
