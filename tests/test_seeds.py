@@ -1,0 +1,91 @@
+"""moodcross.seeds: keyed, order-independent, stable streams."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from moodcross import seeds
+from moodcross.seeds import int_seed, seed_sequence, stream, study_int_seed, study_stream
+
+
+def draws(root: int, participant: int, purpose: str, *extra: int) -> list[int]:
+    return stream(root, participant, purpose, *extra).integers(0, 2**62, size=4).tolist()
+
+
+def test_purpose_table_is_fixed() -> None:
+    # append-only: changing a code silently changes every result drawn from it
+    assert seeds.PURPOSES == {"driver-traits": 0, "driver-noise": 1, "sumo": 2, "env": 3,
+                              "explore": 4, "agent-init": 5, "replay": 6}
+    assert seeds.STUDY_PURPOSES == {"subsample": 100}
+
+
+def test_pinned_values() -> None:
+    # SeedSequence and PCG64 are stable across numpy releases; a change here means the
+    # keying changed and earlier runs can no longer be reproduced
+    assert int_seed(0, 3, "sumo", 1) == 1407008267
+    assert int_seed(12345, 0, "agent-init") == 1098498759
+    assert int(stream(0, 3, "driver-traits").bit_generator.random_raw()) == 4905799053226695993
+    assert study_int_seed(0, "subsample", 0) == 764343033
+
+
+def test_participant_stream_does_not_depend_on_the_others() -> None:
+    alone = draws(5, 3, "driver-noise", 17)
+    # computed among 22 participants, in a shuffled order, after other purposes were used
+    order = list(range(22))
+    np.random.default_rng(0).shuffle(order)
+    among = {}
+    for p in order:
+        draws(5, p, "driver-traits")
+        among[p] = draws(5, p, "driver-noise", 17)
+    assert among[3] == alone
+    assert draws(5, 3, "driver-noise", 17) == alone  # a fresh generator every call
+
+
+def test_different_keys_differ() -> None:
+    keys = [(root, p, purpose, *extra)
+            for root, p, purpose, extra in itertools.product(
+                (0, 1), (0, 1, 2), seeds.PURPOSES, ((), (0,), (1,), (0, 1), (1, 0)))]
+    values = {tuple(draws(*k)) for k in keys}
+    assert len(values) == len(keys)
+    ints = {int_seed(*k) for k in keys}
+    assert len(ints) == len(keys)  # a collision among 300 draws of 31 bits is ~2e-5 likely
+
+
+def test_study_streams_are_apart_from_participant_streams() -> None:
+    study = study_stream(0, "subsample", 0).integers(0, 2**62, size=4).tolist()
+    assert study == study_stream(0, "subsample", 0).integers(0, 2**62, size=4).tolist()
+    assert all(study != draws(0, p, purpose, 0) for p in range(3) for purpose in seeds.PURPOSES)
+    assert study != study_stream(0, "subsample", 1).integers(0, 2**62, size=4).tolist()
+
+
+def test_int_seed_is_31_bit() -> None:
+    values = [int_seed(0, p, "sumo", t) for p in range(10) for t in range(1, 50)]
+    assert all(isinstance(v, int) and 0 <= v < 2**31 for v in values)
+    assert max(values) > 2**30  # uses the whole range, not a truncated one
+
+
+def test_seed_sequence_matches_stream() -> None:
+    sequence = seed_sequence(2, 1, "replay", 4)
+    assert sequence.spawn_key == (1, seeds.PURPOSES["replay"], 4)
+    expected = np.random.default_rng(sequence).integers(0, 2**62, size=4).tolist()
+    assert expected == draws(2, 1, "replay", 4)
+
+
+@pytest.mark.parametrize(("call", "message"), [
+    (lambda: stream(0, 0, "drivers"), "unknown purpose 'drivers'; available: driver-traits,"),
+    (lambda: int_seed(0, 0, "subsample"), "unknown purpose 'subsample'"),
+    (lambda: study_stream(0, "sumo"), "unknown study-level purpose 'sumo'; available: subsample"),
+    (lambda: stream(-1, 0, "sumo"), "root seed must be an integer >= 0"),
+    (lambda: stream(0, -1, "sumo"), "participant must be an integer"),
+    (lambda: stream(0, 2**32 - 1, "sumo"), "participant must be an integer"),
+    (lambda: stream(0, 0, "sumo", -1), "seed key parts must be integers in [0, 2**32)"),
+    (lambda: stream(0, 0, "sumo", 2**32), "seed key parts must be integers in [0, 2**32)"),
+    (lambda: stream(0, 0, "sumo", True), "seed key parts"),
+])
+def test_bad_keys_are_value_errors(call, message: str) -> None:  # type: ignore[no-untyped-def]
+    with pytest.raises(ValueError) as info:
+        call()
+    assert message in str(info.value)
