@@ -213,6 +213,11 @@ class World:
         self.close()
 
     @property
+    def sumo_args(self) -> list[str]:
+        """SUMO's command-line options for this world, without `--seed`."""
+        return list(self._args)
+
+    @property
     def av_finish_time(self) -> float | None:
         return self.av.finish_time
 

@@ -1,0 +1,125 @@
+"""The `moodcross` command. Each subcommand is a thin layer over the packages; every user
+mistake (each package's one error class) becomes one line on stderr and exit status 2."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from drivers.base import DriverError
+from sumo_net.errors import NetworkError
+
+
+# Each package's one error class, looked up only if that package was imported: an error
+# class of a module that never loaded cannot have been raised, and check-net should not pay
+# for importing torch or matplotlib.
+_ERROR_CLASSES = (("av_agent", "AgentError"), ("moodcross.errors", "MoodcrossError"),
+                  ("moodcross.report", "ReportError"))
+
+
+def _is_user_error(exc: BaseException) -> bool:
+    classes: list[type[BaseException]] = [NetworkError, DriverError]
+    for module, name in _ERROR_CLASSES:
+        found = getattr(sys.modules.get(module), name, None)
+        if isinstance(found, type):
+            classes.append(found)
+    return isinstance(exc, tuple(classes))
+
+
+def _edges(text: str) -> list[str]:
+    return [e.strip() for e in text.split(",") if e.strip()]
+
+
+def cmd_check_net(args: argparse.Namespace) -> int:
+    from sumo_net.spec import load_network
+
+    spec = load_network(args.spec, av_route=args.av_route, human_route=args.human_route)
+    print(spec.describe())
+    return 0
+
+
+def cmd_drivers(args: argparse.Namespace) -> int:
+    from drivers.registry import available_drivers
+
+    drivers = available_drivers()
+    width = max(map(len, drivers), default=0)
+    for name, description in sorted(drivers.items()):
+        print(f"{name:<{width}}  {description}")
+    return 0
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from moodcross.runner import run_from_cli
+
+    return run_from_cli(args)
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from moodcross.report import write_report
+
+    out = write_report(Path(args.run_dir))
+    print(f"report written to {out / 'report.md'}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="moodcross",
+        description="Rerun the mood-inducing-music driving study on a SUMO crossing.")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    run = sub.add_parser("run", help="run the study (default: the paper's full study)")
+    run.add_argument("--config", help="study settings (TOML); flags override it")
+    run.add_argument("--participants", type=int, help="number of simulated participants")
+    run.add_argument("--seed", type=int, help="root seed of every random stream")
+    run.add_argument("--net", help="network: a shipped name, a spec .toml or a .net.xml")
+    run.add_argument("--av-route", type=_edges, help="AV edges (with a bare .net.xml)")
+    run.add_argument("--human-route", type=_edges, help="human edges (with a bare .net.xml)")
+    run.add_argument("--driver", help="human-driver plugin (see `moodcross drivers`)")
+    run.add_argument("--driver-param", action="append", default=[], metavar="KEY=VALUE",
+                     help="a driver parameter; repeatable")
+    run.add_argument("--workers", type=int, help="worker processes (default: number of cores)")
+    run.add_argument("--out", help="run directory (default: runs/<config>-seed<N>)")
+    run.add_argument("--resume", action="store_true", help="continue an interrupted run")
+    run.add_argument("--force", action="store_true", help="overwrite an existing run directory")
+    run.add_argument("--backend", choices=("process", "ray"), help="where participants run")
+    run.add_argument("--ray-address", help="an existing Ray cluster (with --backend ray)")
+    run.add_argument("--quiet", action="store_true", help="no progress bar or summary")
+    run.add_argument("--no-report", action="store_true", help="skip the report at the end")
+    run.set_defaults(func=cmd_run)
+
+    report = sub.add_parser("report", help="figures, statistics and claims of a run")
+    report.add_argument("run_dir", help="a run directory written by `moodcross run`")
+    report.set_defaults(func=cmd_report)
+
+    check = sub.add_parser("check-net", help="validate a network and show its crossing")
+    check.add_argument("spec", nargs="?", default=None,
+                       help="a shipped name, a spec .toml or a .net.xml (default: crossing)")
+    check.add_argument("--av-route", type=_edges, help="comma-separated AV edges")
+    check.add_argument("--human-route", type=_edges, help="comma-separated human edges")
+    check.set_defaults(func=cmd_check_net)
+
+    drivers = sub.add_parser("drivers", help="list the installed human-driver plugins")
+    drivers.set_defaults(func=cmd_drivers)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args))
+    except Exception as exc:
+        if not _is_user_error(exc):
+            raise
+        print(f"moodcross: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("moodcross: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,53 @@
+"""Shared fixtures. libsumo runs one simulation per process, so every test that needs a world
+gets it from `make_world`, which closes it again at teardown."""
+
+from __future__ import annotations
+
+import subprocess
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import pytest
+
+from sumo_net.netbuild import netconvert_binary
+from sumo_net.spec import NetworkSpec, load_network
+from sumo_net.world import World
+
+
+@pytest.fixture(scope="session")
+def crossing() -> NetworkSpec:
+    return load_network()
+
+
+@pytest.fixture
+def make_world() -> Iterator[Callable[[NetworkSpec], World]]:
+    opened: list[World] = []
+
+    def make(spec: NetworkSpec) -> World:
+        world = World(spec)
+        opened.append(world)
+        return world
+
+    yield make
+    for world in opened:
+        world.close()
+
+
+def write_net(folder: Path, nodes: str, edges: str, *extra: str, name: str = "x") -> Path:
+    """Build a .net.xml from inline plain-XML node and edge definitions."""
+    nod = folder / f"{name}.nod.xml"
+    edg = folder / f"{name}.edg.xml"
+    nod.write_text(f"<nodes>\n{nodes}\n</nodes>\n")
+    edg.write_text(f"<edges>\n{edges}\n</edges>\n")
+    net = folder / f"{name}.net.xml"
+    subprocess.run([netconvert_binary(), "-n", str(nod), "-e", str(edg), "-o", str(net),
+                    "--no-turnarounds", "true", "--no-warnings", "true", *extra],
+                   check=True, capture_output=True)
+    return net
+
+
+def write_spec(folder: Path, net: Path, av: str, human: str, extra: str = "",
+               name: str = "x") -> Path:
+    spec = folder / f"{name}.toml"
+    spec.write_text(f'net = "{net.name}"\n{extra}\n[av]\nroute = {av}\n[human]\nroute = {human}\n')
+    return spec
