@@ -1,0 +1,246 @@
+"""Load and validate a run directory's records: `trials.csv`, `decisions.csv`, `config.toml`.
+
+This is the first step of the one-way analysis flow
+(load + validate -> statistics -> figures -> report). It reads nothing else from the run
+directory and imports nothing from the simulation, the drivers or the agent.
+
+Every problem is a `ReportError` with one message that names the file and the column, and the
+file line where a bad value sits (line 1 is the header), e.g.
+``decisions.csv: column 'action' has invalid value 'JUMP' (line 7)``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import tomllib
+
+from moodcross.errors import MoodcrossError
+
+MOODS = ("happy", "sad")
+PHASES = ("explore", "unaware", "aware")
+MODELS = ("random", "unaware", "aware")
+ACTIONS = ("SLOW", "FAST", "BRAKE")
+POINTS = ("start", "mid", "stopline", "after_brake")
+
+
+class ReportError(MoodcrossError):
+    """A run directory's records are missing or malformed; the message names file and column."""
+
+
+# --- column parsers: each takes the raw strings and returns parsed values or the bad row -------
+
+Parser = Callable[[pd.Series], tuple[pd.Series, int | None]]
+
+
+def _numeric(
+    optional: bool = False,
+    minimum: float | None = None,
+    integer: bool = False,
+    allowed: tuple[float, ...] | None = None,
+) -> Parser:
+    def parse(raw: pd.Series) -> tuple[pd.Series, int | None]:
+        values = pd.to_numeric(raw, errors="coerce").astype(float)
+        empty = raw == ""
+        bad = (values.isna() & ~empty) | np.isinf(values)
+        if not optional:
+            bad |= empty
+        if minimum is not None:
+            bad |= values < minimum
+        if integer:
+            bad |= values.notna() & (values != np.round(values))
+        if allowed is not None:
+            bad |= values.notna() & ~values.isin(allowed)
+        if bad.any():
+            return values, int(np.flatnonzero(bad.to_numpy())[0])
+        if integer and not optional:
+            return values.astype(np.int64), None
+        return values, None
+
+    return parse
+
+
+def _choice(choices: tuple[str, ...]) -> Parser:
+    def parse(raw: pd.Series) -> tuple[pd.Series, int | None]:
+        bad = ~raw.isin(choices)
+        if bad.any():
+            return raw, int(np.flatnonzero(bad.to_numpy())[0])
+        return raw, None
+
+    return parse
+
+
+def _text(raw: pd.Series) -> tuple[pd.Series, int | None]:
+    bad = raw == ""
+    if bad.any():
+        return raw, int(np.flatnonzero(bad.to_numpy())[0])
+    return raw, None
+
+
+_INT0 = _numeric(minimum=0, integer=True)
+_INT1 = _numeric(minimum=1, integer=True)
+_FLAG = _numeric(integer=True, allowed=(0.0, 1.0))
+_OPT_TIME = _numeric(optional=True, minimum=0.0)
+_OPT_SPEED = _numeric(optional=True, minimum=0.0)
+_REAL = _numeric()
+_OPT_REAL = _numeric(optional=True)
+
+TRIAL_COLUMNS: dict[str, Parser] = {
+    "participant": _INT0,
+    "trial": _INT1,
+    "block": _INT1,
+    "song": _text,
+    "mood": _choice(MOODS),
+    "phase": _choice(PHASES),
+    "av_time": _OPT_TIME,
+    "human_time": _OPT_TIME,
+    "crashed": _FLAG,
+    "timed_out": _FLAG,
+    "av_mean_speed": _OPT_SPEED,
+    "human_mean_speed": _OPT_SPEED,
+    "reward": _REAL,
+    "n_decisions": _INT0,
+}
+
+DECISION_COLUMNS: dict[str, Parser] = {
+    "participant": _INT0,
+    "trial": _INT1,
+    "index": _INT0,
+    "point": _choice(POINTS),
+    "action": _choice(ACTIONS),
+    "model": _choice(MODELS),
+    "time": _numeric(minimum=0.0),
+    "av_pos": _REAL,
+    "human_pos": _REAL,
+    "av_speed": _numeric(minimum=0.0),
+    "human_speed": _numeric(minimum=0.0),
+    "q_fast": _OPT_REAL,
+    "q_slow": _OPT_REAL,
+    "q_brake": _OPT_REAL,
+}
+
+
+@dataclass(frozen=True)
+class RunData:
+    """A validated run: the two record tables (parsed) and the few config values used."""
+
+    run_dir: Path
+    trials: pd.DataFrame
+    decisions: pd.DataFrame
+    seed: int
+    participants_config: int | None
+    driver: str | None
+
+
+def _read_table(path: Path, columns: dict[str, Parser]) -> pd.DataFrame:
+    name = path.name
+    if not path.is_file():
+        raise ReportError(f"{name}: file not found in {path.parent}")
+    try:
+        raw = pd.read_csv(path, dtype=str, keep_default_na=False, skipinitialspace=True)
+    except pd.errors.EmptyDataError:
+        raise ReportError(f"{name}: file is empty (no header line)") from None
+    except (pd.errors.ParserError, UnicodeDecodeError) as exc:
+        raise ReportError(f"{name}: not a readable CSV table ({exc})") from None
+    raw.columns = [str(c).strip() for c in raw.columns]
+    for column in columns:
+        if column not in raw.columns:
+            raise ReportError(f"{name}: missing column {column!r}")
+    if raw.empty:
+        raise ReportError(f"{name}: no rows below the header")
+    table = pd.DataFrame(index=raw.index)
+    for column, parse in columns.items():
+        text = raw[column].str.strip()
+        values, bad = parse(text)
+        if bad is not None:
+            value = text.iloc[bad]
+            line = bad + 2
+            if value == "":
+                raise ReportError(f"{name}: column {column!r} is empty (line {line})")
+            raise ReportError(
+                f"{name}: column {column!r} has invalid value {value!r} (line {line})"
+            )
+        table[column] = values
+    return table
+
+
+def _first_line(mask: pd.Series) -> int:
+    return int(np.flatnonzero(mask.to_numpy())[0]) + 2
+
+
+def load_trials(path: Path) -> pd.DataFrame:
+    """Read and validate `trials.csv` (`av_time`, `human_time` NaN where a car did not finish)."""
+    trials = _read_table(path, TRIAL_COLUMNS)
+    dup = trials.duplicated(["participant", "trial"])
+    if dup.any():
+        row = trials[dup].iloc[0]
+        raise ReportError(
+            f"{path.name}: columns 'participant', 'trial' repeat (participant "
+            f"{row.participant}, trial {row.trial}) (line {_first_line(dup)})"
+        )
+    return trials
+
+
+def load_decisions(path: Path, trials: pd.DataFrame) -> pd.DataFrame:
+    """Read and validate `decisions.csv`; every decision must belong to a row of `trials.csv`."""
+    decisions = _read_table(path, DECISION_COLUMNS)
+    keys = pd.MultiIndex.from_frame(trials[["participant", "trial"]])
+    own = pd.MultiIndex.from_frame(decisions[["participant", "trial"]])
+    orphan = pd.Series(~own.isin(keys), index=decisions.index)
+    if orphan.any():
+        row = decisions[orphan].iloc[0]
+        raise ReportError(
+            f"{path.name}: columns 'participant', 'trial' name a trial not in trials.csv "
+            f"(participant {row.participant}, trial {row.trial}) (line {_first_line(orphan)})"
+        )
+    dup = decisions.duplicated(["participant", "trial", "index"])
+    if dup.any():
+        row = decisions[dup].iloc[0]
+        raise ReportError(
+            f"{path.name}: column 'index' repeats {row['index']} within participant "
+            f"{row.participant}, trial {row.trial} (line {_first_line(dup)})"
+        )
+    return decisions
+
+
+def load_config(path: Path) -> dict[str, Any]:
+    """Read `config.toml`; only `seed` is required (a top-level integer)."""
+    if not path.is_file():
+        raise ReportError(f"{path.name}: file not found in {path.parent}")
+    try:
+        with path.open("rb") as fh:
+            config = tomllib.load(fh)
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ReportError(f"{path.name}: not valid TOML ({exc})") from None
+    if "seed" not in config:
+        raise ReportError(f"{path.name}: missing key 'seed'")
+    seed = config["seed"]
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ReportError(f"{path.name}: key 'seed' must be a non-negative integer (got {seed!r})")
+    return config
+
+
+def load_run(run_dir: Path) -> RunData:
+    """Load and validate the three files of a run directory."""
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise ReportError(f"run directory not found: {run_dir}")
+    config = load_config(run_dir / "config.toml")
+    trials = load_trials(run_dir / "trials.csv")
+    decisions = load_decisions(run_dir / "decisions.csv", trials)
+    participants = config.get("participants")
+    driver = config.get("driver")
+    driver_name = driver.get("name") if isinstance(driver, dict) else None
+    return RunData(
+        run_dir=run_dir,
+        trials=trials,
+        decisions=decisions,
+        seed=int(config["seed"]),
+        participants_config=participants if isinstance(participants, int) else None,
+        driver=str(driver_name) if driver_name is not None else None,
+    )
