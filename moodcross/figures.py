@@ -1,0 +1,297 @@
+"""The report's figures (paper Figs. 3-8 and a learning curve), drawn from the statistics dict.
+
+Headless: figures are `matplotlib.figure.Figure` objects rendered by the Agg canvas, without
+pyplot, so no display and no global backend switch are involved. Every figure reads only the
+plain-data output of `moodcross.analysis.analyse`; nothing is recomputed here.
+
+Colours and labels are fixed across figures (`moodcross.report_style`).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from matplotlib.figure import Figure
+
+from moodcross.report_style import (
+    ACTIONS,
+    COLORS,
+    DPI,
+    FIGURE_FILES,
+    LABELS,
+    MODELS,
+    MOODS,
+    PHASES,
+    bars,
+    headroom,
+    legend,
+    new_figure,
+    note,
+    pval,
+)
+
+
+def fig3(stats: dict[str, Any]) -> Figure:
+    fig, (ax,) = new_figure(7.6, 4.6)
+    d = stats["completion_time"]["by_phase"]
+    bars(
+        ax,
+        range(3),
+        [d[p]["mean"] for p in PHASES],
+        [d[p]["se"] for p in PHASES],
+        [COLORS[p] for p in PHASES],
+        0.6,
+    )
+    ax.set_xticks(range(3), [f"{LABELS[p]}\n(n = {d[p]['n']})" for p in PHASES])
+    ax.set_ylabel("mean AV completion time (s)")
+    ax.set_title(
+        "Fig. 3: AV completion time by phase\n(crashed/unfinished trials left out; bars: SE)",
+        fontsize=10,
+    )
+    t = stats["phase_tests"]
+    note(
+        fig,
+        "p (Welch t / Mann-Whitney U): "
+        + "; ".join(
+            f"{LABELS[a]} vs {LABELS[b]} {pval(t[f'{a}_vs_{b}']['welch_t']['p_value'])} / "
+            f"{pval(t[f'{a}_vs_{b}']['mann_whitney_u']['p_value'])}"
+            for a, b in (("explore", "unaware"), ("explore", "aware"), ("unaware", "aware"))
+        ),
+    )
+    headroom(ax)
+    return fig
+
+
+def fig4(stats: dict[str, Any]) -> Figure:
+    fig, (ax,) = new_figure(6.4, 4.6)
+    m = stats["mood_tests"]
+    w = 0.36
+    for j, model in enumerate(MODELS):
+        xs = [i + (j - 0.5) * w for i in range(2)]
+        bars(
+            ax,
+            xs,
+            [m[mood][model]["mean"] for mood in MOODS],
+            [m[mood][model]["se"] for mood in MOODS],
+            [COLORS[model]] * 2,
+            w,
+        )
+    ax.set_xticks(
+        range(2),
+        [
+            f"{LABELS[mood]}\ngain {m[mood]['gain']:+.2f} s, "
+            f"Welch p {pval(m[mood]['welch_t']['p_value'])}"
+            if m[mood]["gain"] is not None
+            else LABELS[mood]
+            for mood in MOODS
+        ],
+    )
+    ax.set_ylabel("mean AV completion time (s)")
+    ax.set_title(
+        "Fig. 4: AV completion time, music-unaware vs music-aware, by music\n"
+        "(crashed/unfinished trials left out; bars: SE)",
+        fontsize=10,
+    )
+    legend(ax, MODELS, loc="upper center", ncols=2)
+    inter = m["interaction"]
+    est = "n/a" if inter["estimate"] is None else f"{inter['estimate']:+.2f} s"
+    note(
+        fig,
+        f"gain = unaware - aware; OLS interaction gain(sad) - gain(happy) = {est}, "
+        f"p = {pval(inter['p_value'])}",
+    )
+    headroom(ax)
+    return fig
+
+
+def fig5(stats: dict[str, Any]) -> Figure:
+    fig, (ax,) = new_figure(5.6, 4.4)
+    sp = stats["speed"]
+    bars(
+        ax,
+        range(2),
+        [sp[m]["difference"] for m in MOODS],
+        [sp[m]["difference_se"] for m in MOODS],
+        [COLORS[m] for m in MOODS],
+        0.55,
+        fmt="{:+.3f}",
+    )
+    ax.axhline(0, color="0.2", linewidth=0.8)
+    ax.set_xticks(
+        range(2), [f"{LABELS[m]}\nWelch p {pval(sp[m]['welch_t']['p_value'])}" for m in MOODS]
+    )
+    ax.set_ylabel("AV mean speed, aware minus unaware (m/s)")
+    ax.set_title(
+        "Fig. 5: AV speed difference (music-aware minus music-unaware)\n"
+        "by music (per-trial mean speed; bars: SE of the difference)",
+        fontsize=10,
+    )
+    inter = sp["interaction"]
+    est = "n/a" if inter["estimate"] is None else f"{inter['estimate']:+.3f} m/s"
+    note(fig, f"OLS interaction diff(sad) - diff(happy) = {est}, p = {pval(inter['p_value'])}")
+    ax.margins(y=0.15)
+    return fig
+
+
+def _action_figure(freq: dict[str, Any], title: str) -> Figure:
+    fig, axes = new_figure(9.6, 4.2, ncols=3)
+    w = 0.36
+    top = max(
+        [v for m in MODELS for d in MOODS for v in freq["shares"][m][d].values() if v is not None]
+        or [0.0]
+    )
+    for ax, action in zip(axes, ACTIONS, strict=True):
+        for j, model in enumerate(MODELS):
+            xs = [i + (j - 0.5) * w for i in range(2)]
+            vals = [
+                None
+                if freq["shares"][model][mood][action] is None
+                else 100 * freq["shares"][model][mood][action]
+                for mood in MOODS
+            ]
+            bars(ax, xs, vals, None, [COLORS[model]] * 2, w, fmt="{:.0f}")
+        per = freq["per_action_by_mood"]
+        ax.set_xticks(
+            range(2),
+            [f"{LABELS[mood]}\np {pval(per[mood][action]['p_value'])}" for mood in MOODS],
+            fontsize=8,
+        )
+        ax.set_title(action, fontsize=10)
+        ax.set_ylim(0, max(10.0, 100 * top * 1.3))
+    axes[0].set_ylabel("share of decisions (%)")
+    legend(axes[0], MODELS, loc="upper center", ncols=2)
+    n = {m: sum(sum(freq["counts"][m][d].values()) for d in MOODS) for m in MODELS}
+    fig.suptitle(title, fontsize=10)
+    note(
+        fig,
+        f"decisions: unaware n = {n['unaware']}, aware n = {n['aware']}; p: 2x2 chi-square "
+        "(that action vs others, unaware vs aware) within the music condition",
+    )
+    return fig
+
+
+def fig6(stats: dict[str, Any]) -> Figure:
+    return _action_figure(
+        stats["actions"],
+        "Fig. 6: share of SLOW / FAST / BRAKE per model and music "
+        "(all decision points, exploitation)",
+    )
+
+
+def fig7(stats: dict[str, Any]) -> Figure:
+    return _action_figure(
+        stats["stopline_actions"],
+        "Fig. 7: share of each action at the stop line (decision point 3) per model and music",
+    )
+
+
+def fig8(stats: dict[str, Any]) -> Figure:
+    fig, (ax,) = new_figure(6.4, 4.6)
+    c = stats["crashes"]["by_phase_mood"]
+    w = 0.36
+    for j, mood in enumerate(MOODS):
+        xs = [i + (j - 0.5) * w for i in range(3)]
+        vals = [None if c[p][mood]["rate"] is None else 100 * c[p][mood]["rate"] for p in PHASES]
+        errs = [None if c[p][mood]["se"] is None else 100 * c[p][mood]["se"] for p in PHASES]
+        bars(ax, xs, vals, errs, [COLORS[mood]] * 3, w, fmt="{:.1f}")
+    ax.set_xticks(range(3), [LABELS[p] for p in PHASES])
+    ax.set_ylabel("crash rate (% of trials)")
+    ax.set_title("Fig. 8: AV crash rate per phase, by music (bars: binomial SE)", fontsize=10)
+    legend(ax, MOODS, loc="upper center", ncols=2)
+    two, one = stats["crashes"]["aware_vs_unaware"], stats["crashes"]["aware_higher_one_sided"]
+    note(
+        fig,
+        f"aware vs unaware: Fisher exact two-sided p = {pval(two['p_value'])}, "
+        f"one-sided (aware higher) p = {pval(one['p_value'])}",
+    )
+    ax.set_ylim(bottom=0)
+    headroom(ax, 1.3)
+    return fig
+
+
+def learning_curve(stats: dict[str, Any]) -> Figure:
+    fig, (ax,) = new_figure(9.0, 4.6)
+    lc = stats["learning_curve"]
+    for phase in PHASES:
+        per = lc["per_trial"][phase]
+        if per["trial"]:
+            ax.plot(per["trial"], per["mean"], ".", ms=2.5, color=COLORS[phase], alpha=0.45)
+        blk = lc["per_block"][phase]
+        if blk["x"]:
+            ys = [float("nan") if v is None else v for v in blk["mean"]]
+            es = [0.0 if v is None else v for v in blk["se"]]
+            ax.errorbar(
+                blk["x"],
+                ys,
+                yerr=es,
+                fmt="o-",
+                ms=4,
+                lw=1.4,
+                capsize=3,
+                color=COLORS[phase],
+                label=f"{LABELS[phase]} (block mean +/- SE)",
+            )
+    last = lc["last_explore_trial"]
+    trials = lc["trials"]
+    if last is not None and trials:
+        ax.axvspan(min(trials) - 0.5, last + 0.5, color=COLORS["explore"], alpha=0.10, lw=0)
+        ax.axvline(last + 0.5, color="0.3", lw=1, ls="--")
+        ax.text(
+            last + 1.5,
+            0.98,
+            "exploitation ->",
+            transform=ax.get_xaxis_transform(),
+            fontsize=8,
+            va="top",
+        )
+        ax.text(
+            min(trials),
+            0.98,
+            "exploration (random actions)",
+            transform=ax.get_xaxis_transform(),
+            fontsize=8,
+            va="top",
+        )
+        rest = [t for t in trials if t > last]
+        if rest:
+            mid = last + (max(rest) - last) / 2 + 0.5
+            ax.axvline(mid, color="0.5", lw=0.8, ls=":")
+            ax.text(
+                mid + 1,
+                0.90,
+                "model switch\n(order counterbalanced)",
+                transform=ax.get_xaxis_transform(),
+                fontsize=7,
+                va="top",
+                color="0.3",
+            )
+    ax.set_xlabel("trial number")
+    ax.set_ylabel("AV completion time (s), mean over participants")
+    ax.set_title(
+        "Learning curve: AV completion time over trials (dots: per-trial mean; "
+        "crashed/unfinished trials left out)",
+        fontsize=10,
+    )
+    ax.legend(fontsize=8, loc="lower left")
+    return fig
+
+
+DRAWERS = {
+    "fig3": fig3,
+    "fig4": fig4,
+    "fig5": fig5,
+    "fig6": fig6,
+    "fig7": fig7,
+    "fig8": fig8,
+    "learning_curve": learning_curve,
+}
+
+
+def write_figures(stats: dict[str, Any], out_dir: Path) -> dict[str, str]:
+    """Draw every figure into out_dir; returns {figure key: file name}."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    for key, draw in DRAWERS.items():
+        fig = draw(stats)
+        fig.savefig(out_dir / FIGURE_FILES[key], dpi=DPI)
+    return dict(FIGURE_FILES)
