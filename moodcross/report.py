@@ -1,0 +1,87 @@
+"""`moodcross report RUN_DIR`: statistics, figures, report.md and stats.json of a run.
+
+One-way flow: `analysis_load.load_run` (read + validate trials.csv, decisions.csv,
+config.toml) -> `analysis.analyse` + `analysis_claims.claims` (plain dicts) ->
+`figures.write_figures` (PNG, headless) -> `report_markdown.render` and stats.json here.
+
+Public API: `write_report(run_dir) -> Path`, `build_stats(run) -> dict`, `ReportError`,
+`summary_table(trials) -> str`, `STATS_KEYS`. Nothing here imports torch or libsumo.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from moodcross.analysis import analyse, summary_table
+from moodcross.analysis_claims import claims
+from moodcross.analysis_load import ReportError, RunData, load_run
+from moodcross.figures import FIGURE_FILES, write_figures
+from moodcross.report_markdown import render
+
+__all__ = ["STATS_KEYS", "ReportError", "build_stats", "summary_table", "write_report"]
+
+SCHEMA = "moodcross-report/1"
+
+#: The top-level keys of stats.json, in order (documented in docs/report.md).
+STATS_KEYS = (
+    "schema",
+    "run",
+    "completion_time",
+    "phase_tests",
+    "mood_tests",
+    "speed",
+    "actions",
+    "stopline_actions",
+    "early_brake",
+    "crashes",
+    "power",
+    "robustness",
+    "learning_curve",
+    "claims",
+    "figures",
+)
+
+
+def build_stats(run: RunData) -> dict[str, Any]:
+    """Everything the report shows, as one JSON-ready dict with the keys `STATS_KEYS`."""
+    stats: dict[str, Any] = {"schema": SCHEMA, **analyse(run)}
+    stats["claims"] = claims(stats)
+    stats["figures"] = dict(FIGURE_FILES)
+    return {key: jsonable(stats[key]) for key in STATS_KEYS}
+
+
+def jsonable(value: Any) -> Any:
+    """Plain JSON values: numpy scalars to Python, NaN/inf to None, tuples to lists."""
+    if isinstance(value, dict):
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [jsonable(v) for v in value]
+    if isinstance(value, bool | np.bool_):
+        return bool(value)
+    if isinstance(value, int | np.integer):
+        return int(value)
+    if isinstance(value, float | np.floating):
+        return float(value) if math.isfinite(value) else None
+    return value
+
+
+def write_report(run_dir: Path) -> Path:
+    """Write RUN_DIR/report/ (figures, report.md, stats.json) and return that directory.
+
+    Raises `ReportError` naming the file and column if a record table is missing or malformed.
+    """
+    run = load_run(Path(run_dir))
+    stats = build_stats(run)
+    out = run.run_dir / "report"
+    out.mkdir(parents=True, exist_ok=True)
+    write_figures(stats, out)
+    (out / "stats.json").write_text(
+        json.dumps(stats, indent=2, allow_nan=False) + "\n", encoding="utf-8"
+    )
+    (out / "report.md").write_text(render(stats), encoding="utf-8")
+    return out

@@ -1,0 +1,347 @@
+"""Render the statistics dict as `report.md` (figures, tables, claims table).
+
+Formatting only: every number printed here is read from the statistics dict, which is also
+written to stats.json, so the markdown and the JSON cannot disagree.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from moodcross.report_style import FIGURE_FILES, LABELS
+
+PHASES, MOODS, MODELS, ACTIONS = (
+    ("explore", "unaware", "aware"),
+    ("happy", "sad"),
+    ("unaware", "aware"),
+    ("SLOW", "FAST", "BRAKE"),
+)
+
+
+def fp(p: float | None) -> str:
+    if p is None:
+        return "n/a"
+    return f"{p:.2e}" if p < 0.001 else f"{p:.3f}"
+
+
+def fn(x: float | None, fmt: str = ".2f") -> str:
+    return "n/a" if x is None else format(x, fmt)
+
+
+def pct(x: float | None, fmt: str = ".1f") -> str:
+    return "n/a" if x is None else format(100 * x, fmt) + "%"
+
+
+def table(header: list[str], rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join(" --- " for _ in header) + "|"]
+    lines += ["| " + " | ".join(str(c).replace("|", "/") for c in r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def test_row(label: str, t: dict[str, Any]) -> list[str]:
+    if not t["testable"]:
+        return [label, t["test"], "not testable", t["reason"], "n/a"]
+    return [
+        label,
+        t["test"],
+        fn(t["statistic"], ".3f"),
+        fp(t["p_value"]),
+        f"{fn(t['effect_size'], '.3f')} ({t['effect_size_name']})",
+    ]
+
+
+TEST_HEADER = ["comparison", "test", "statistic", "p", "effect size"]
+
+
+def desc_cell(d: dict[str, Any]) -> str:
+    if d["mean"] is None:
+        return "n/a (n = 0)"
+    se = f" +/- {d['se']:.2f}" if d["se"] is not None else ""
+    return f"{d['mean']:.2f}{se} (n = {d['n']})"
+
+
+def figure(key: str, alt: str) -> str:
+    return f"![{alt}]({FIGURE_FILES[key]})"
+
+
+def _claims(s: dict[str, Any]) -> str:
+    rows = []
+    for c in s["claims"]:
+        quote = "; ".join(f'"{q["quote"]}" ({q["where"]})' for q in c["paper"])
+        fig = f"[{c['figure']}]({c['figure']})" if c["figure"] else "table: BRAKE at points 1-2"
+        rows.append(
+            [str(c["id"]), c["claim"], quote, f"{c['observed']} ({fig})", f"**{c['verdict']}**"]
+        )
+    rules = "\n".join(f"{c['id']}. {c['rule']}" for c in s["claims"])
+    return (
+        table(["#", "claim", "paper's statement", "this run's figure", "verdict"], rows)
+        + "\n\nVerdict rules (fixed in advance; they read only the test results):\n\n"
+        + rules
+    )
+
+
+def _run(s: dict[str, Any]) -> str:
+    r = s["run"]
+    ex = s["completion_time"]["excluded"]
+    rows = [
+        ["run directory", f"`{r['run_dir']}`"],
+        ["seed", str(r["seed"])],
+        ["driver", str(r["driver"])],
+        ["participants (data / config)", f"{r['participants']} / {r['participants_config']}"],
+        [
+            "trials",
+            f"{r['n_trials']} (explore {r['trials_by_phase']['explore']}, unaware "
+            f"{r['trials_by_phase']['unaware']}, aware {r['trials_by_phase']['aware']})",
+        ],
+        ["decisions", str(r["n_decisions"])],
+        [
+            "left out of completion times",
+            f"{ex['crashed']} crashed, {ex['unfinished_not_crashed']} unfinished (timed out)",
+        ],
+        [
+            "decisions whose model differs from the trial's phase",
+            str(r["decisions_model_differs_from_phase"]),
+        ],
+    ]
+    return table(["", ""], rows)
+
+
+def _completion(s: dict[str, Any]) -> str:
+    c = s["completion_time"]
+    rows = [
+        [LABELS[p], desc_cell(c["by_phase"][p])]
+        + [desc_cell(c["by_phase_mood"][p][m]) for m in MOODS]
+        for p in PHASES
+    ]
+    tests = [
+        test_row(f"{a} vs {b}", t)
+        for name, pair in s["phase_tests"].items()
+        for a, b in [name.split("_vs_")]
+        for t in pair.values()
+    ]
+    return (
+        table(["phase", "all: mean +/- SE (s)", "happy", "sad"], rows)
+        + "\n\n"
+        + "Every pair of phases, a = first, b = second named (Cohen's d > 0: a slower):\n\n"
+        + table(TEST_HEADER, tests)
+    )
+
+
+def _power(s: dict[str, Any]) -> str:
+    p, r = s["power"], s["robustness"]
+    if p["testable"]:
+        text = (
+            f"Cohen's d (unaware - aware) = {fn(p['cohens_d'], '.3f')} (paper: 0.13); "
+            f"{p['test']}: power {p['power']} at alpha {p['alpha']} needs "
+            f"{fn(p['trials_needed_per_group'], '.0f')} trials per group = "
+            f"{fn(p['participants_needed'], '.1f')} participants (at "
+            f"{fn(p['trials_per_model_per_participant'], '.1f')} trials per model per participant; "
+            f"paper: 19-20). Power achieved with n = {p['n_unaware']} / {p['n_aware']}: "
+            f"{fn(p['achieved_power'], '.3f')}."
+        )
+    else:
+        text = f"Power analysis not testable: {p['reason']}."
+    runs = [
+        [
+            str(i + 1),
+            " ".join(str(x) for x in run["participants"]),
+            fn(run["mean_unaware"]),
+            fn(run["mean_aware"]),
+            fp(run["welch_p"]),
+            fp(run["mann_whitney_p"]),
+            {True: "yes", False: "no", None: "not testable"}[run["reproduced"]],
+        ]
+        for i, run in enumerate(r["runs"])
+    ]
+    rob = (
+        f"Robustness: the core test on {r['subsamples']} random subsamples of "
+        f"{r['subsample_size']} of {r['participants']} participants (`{r['rng']}`, "
+        f"seed {r['seed']}); {r['rule']}. "
+        f"**{r['reproduced']} of {r['subsamples']} reproduce** "
+        f"({r['testable_runs']} testable; paper: 10 of 10). {r['note']}"
+    )
+    return (
+        text
+        + "\n\n"
+        + rob
+        + "\n\n"
+        + table(
+            ["#", "participants", "unaware (s)", "aware (s)", "Welch p", "MWU p", "reproduced"],
+            runs,
+        )
+    )
+
+
+def _by_model_mood(block: dict[str, Any], diff_name: str, unit: str, what: str) -> str:
+    rows, tests = [], []
+    for m in MOODS:
+        b = block[m]
+        diff = b.get("gain", b.get("difference"))
+        se = b.get("gain_se", b.get("difference_se"))
+        rows.append(
+            [
+                LABELS[m],
+                desc_cell(b["unaware"]),
+                desc_cell(b["aware"]),
+                f"{fn(diff, '+.3f')} +/- {fn(se, '.3f')}",
+            ]
+        )
+        for t in ("welch_t", "mann_whitney_u"):
+            tests.append(test_row(f"{m}: {what}", b[t]))
+    inter = block["interaction"]
+    tests.append(
+        test_row(
+            f"interaction: {diff_name}[sad] - {diff_name}[happy] = "
+            f"{fn(inter['estimate'], '+.3f')} {unit}",
+            inter,
+        )
+    )
+    return (
+        table(
+            ["music", f"unaware ({unit})", f"aware ({unit})", f"{diff_name} +/- SE ({unit})"], rows
+        )
+        + "\n\n"
+        + table(TEST_HEADER, tests)
+    )
+
+
+def _speed(s: dict[str, Any]) -> str:
+    o = s["speed"]["overall"]
+    text = _by_model_mood(s["speed"], "diff", "m/s", "aware vs unaware")
+    rows = [
+        test_row(f"both moods: aware vs unaware, diff {fn(o['difference'], '+.3f')} m/s", o[t])
+        for t in ("welch_t", "mann_whitney_u")
+    ]
+    return text + "\n\n" + table(TEST_HEADER, rows)
+
+
+def _actions(a: dict[str, Any]) -> str:
+    rows = []
+    for m in MODELS:
+        for d in MOODS:
+            n = sum(a["counts"][m][d].values())
+            rows.append(
+                [LABELS[m], LABELS[d], str(n)] + [pct(a["shares"][m][d][x]) for x in ACTIONS]
+            )
+        rows.append(
+            [LABELS[m], "both", str(sum(a["pooled_counts"][m].values()))]
+            + [pct(a["pooled_shares"][m][x]) for x in ACTIONS]
+        )
+    tests = [test_row(f"{d}: model x action (2x3)", a["by_mood"][d]) for d in MOODS]
+    tests.append(test_row("both moods: model x action (2x3)", a["pooled"]))
+    for x in ACTIONS:
+        t = a["per_action"][x]
+        tests.append(
+            test_row(
+                f"both moods: {x} vs other (aware - unaware {pct(t['share_difference'], '+.1f')})",
+                t,
+            )
+        )
+    for d in MOODS:
+        for x in ACTIONS:
+            t = a["per_action_by_mood"][d][x]
+            tests.append(
+                test_row(
+                    f"{d}: {x} vs other (aware - unaware {pct(t['share_difference'], '+.1f')})", t
+                )
+            )
+    return (
+        table(["model", "music", "decisions", "SLOW", "FAST", "BRAKE"], rows)
+        + "\n\n"
+        + table(TEST_HEADER, tests)
+    )
+
+
+def _early_brake(s: dict[str, Any]) -> str:
+    e = s["early_brake"]
+    rows = [
+        [LABELS[m], f"{e[m]['k']} / {e[m]['n']}", pct(e[m]["rate"], ".2f")]
+        + [f"{e[m]['by_point'][p]['k']} / {e[m]['by_point'][p]['n']}" for p in ("start", "mid")]
+        for m in MODELS
+    ]
+    return table(["model", "BRAKE at start+mid", "share", "start", "mid"], rows)
+
+
+def _crashes(s: dict[str, Any]) -> str:
+    c = s["crashes"]
+    cell = lambda d: f"{pct(d['rate'])} +/- {pct(d['se'])} ({d['k']}/{d['n']})"  # noqa: E731
+    rows = [
+        [LABELS[p], cell(c["by_phase"][p])] + [cell(c["by_phase_mood"][p][m]) for m in MOODS]
+        for p in PHASES
+    ]
+    tests = [
+        test_row("aware vs unaware", c["aware_vs_unaware"]),
+        test_row("aware vs unaware, H1 aware higher", c["aware_higher_one_sided"]),
+    ]
+    tests += [test_row(f"{m}: aware vs unaware", c["within_mood"][m]) for m in MOODS]
+    tests.append(test_row("phase x crashed (3x2)", c["phases_chi2"]))
+    return (
+        table(["phase", "crash rate +/- SE (all)", "happy", "sad"], rows)
+        + "\n\n"
+        + "Fisher's statistic is the odds ratio (a = aware, b = unaware).\n\n"
+        + table(TEST_HEADER, tests)
+    )
+
+
+READING = (
+    'How to read the test tables: a comparison "a vs b" names group a first. Effect sizes: '
+    "Cohen's d = (mean a - mean b) / pooled SD; rank-biserial r = 2 U_a / (n_a n_b) - 1 (> 0: a "
+    "tends larger); Cramer's V from the chi-square without continuity correction; risk "
+    "difference = rate a - rate b; OLS interactions as coefficient / residual SD. p-values below "
+    '0.001 are printed in scientific notation; "not testable" gives the reason instead of a '
+    "statistic."
+)
+
+
+def render(s: dict[str, Any]) -> str:
+    """The whole report.md."""
+    parts = [
+        "# moodcross report",
+        "A rerun of Liebman & Stone's music-aware AV study; how every number is computed is "
+        "described in the project's docs/report.md. All numbers are also in `stats.json`.",
+        "## Run",
+        _run(s),
+        READING,
+        "## Claims of the paper",
+        _claims(s),
+        "## AV completion time by phase (Fig. 3)",
+        figure("fig3", "completion time by phase"),
+        "Completion time = trial start to the AV reaching its route end; crashed and unfinished "
+        "trials are left out; trials are pooled over participants and compared unpaired.",
+        _completion(s),
+        "### Power analysis and robustness",
+        _power(s),
+        "## Unaware vs aware by music (Fig. 4)",
+        figure("fig4", "completion time by mood"),
+        "gain = unaware mean - aware mean (s). The interaction is the coefficient "
+        "`C(model)[T.unaware]:C(mood)[T.sad]` of OLS `av_time ~ C(model) * C(mood)` on the "
+        "exploitation trials, which equals gain[sad] - gain[happy]; > 0: larger gain under sad "
+        "music.",
+        _by_model_mood(s["mood_tests"], "gain", "s", "unaware vs aware"),
+        "## AV speed difference by music (Fig. 5)",
+        figure("fig5", "speed difference"),
+        "diff = aware mean - unaware mean of the per-trial AV mean speed (same trials as the "
+        "completion times). The interaction is minus the OLS coefficient of "
+        "`av_mean_speed ~ C(model) * C(mood)`, i.e. diff[sad] - diff[happy].",
+        _speed(s),
+        "## Action frequencies (Fig. 6)",
+        figure("fig6", "action frequencies"),
+        "Decisions of the two learned models during exploitation, all decision points.",
+        _actions(s["actions"]),
+        "## Actions at the stop line, decision point 3 (Fig. 7)",
+        figure("fig7", "stop-line actions"),
+        _actions(s["stopline_actions"]),
+        "### BRAKE at decision points 1-2 (start, mid) after learning",
+        _early_brake(s),
+        "## Crash rates (Fig. 8)",
+        figure("fig8", "crash rates"),
+        "Crash rate = share of trials ending in a crash (all trials of the phase); "
+        "SE = sqrt(p(1-p)/n).",
+        _crashes(s),
+        "## Learning curve (beyond the paper)",
+        figure("learning_curve", "learning curve"),
+        "Mean AV completion time per trial number over the participants in that phase (dots) and "
+        "per block (line, +/- SE); the exploitation half switches model at its middle, in an order "
+        "counterbalanced across participants.",
+    ]
+    return "\n\n".join(parts) + "\n"
