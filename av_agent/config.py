@@ -1,0 +1,123 @@
+"""The agent's settings, its actions and its one error class.
+
+Observation layout (raw float32, 9 values, in this order; the music-unaware model reads the
+first 8):
+
+====  ===================  =====================================================
+idx   name                 meaning
+====  ===================  =====================================================
+0     av_pos               m, signed distance along the AV route to the conflict point
+1     human_pos            m, signed distance along the human route to the conflict point
+2     av_speed             m/s
+3     human_speed          m/s
+4     elapsed              s since the trial started
+5     av_reached_end       0/1
+6     human_reached_end    0/1
+7     crashed              0/1
+8     music                1 = happy, 0 = sad (music-aware model only)
+====  ===================  =====================================================
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from enum import IntEnum
+from typing import Any
+
+OBS_SIZE = 9
+UNAWARE_INPUTS = 8
+N_ACTIONS = 3
+MODELS = ("unaware", "aware")
+TARGETS = ("mc", "td")
+
+# The default crossing (sumo_net/networks/crossing): 160 m routes, 16 m/s top speed, 60 s
+# maximum trial. A swapped network passes its own values.
+DEFAULT_OBS_SCALE = (160.0, 160.0, 16.0, 16.0, 60.0, 1.0, 1.0, 1.0, 1.0)
+
+
+class AgentError(ValueError):
+    """A bad agent setting or input; the message names the setting and the bad value."""
+
+
+class Action(IntEnum):
+    """The AV's three target-speed commands; the integer is the Q-network output index."""
+
+    FAST = 0
+    SLOW = 1
+    BRAKE = 2
+
+
+@dataclass(frozen=True, kw_only=True)
+class AgentConfig:
+    """Settings of the two DQN models (paper, section III-D); change copies with
+    ``dataclasses.replace``.
+
+    gamma: discount; the paper's 0.9.
+    hidden: width of each of the two hidden ReLU layers; the paper's 32.
+    learning_rate: Adam step size. The paper names no optimiser; 1e-3 is Adam's own default
+        and, with the inputs scaled to ~[-1, 1], reaches the reward scale (-10 .. -125) within
+        the first trials without the oscillation 1e-2 shows (docs/agent.md).
+    replay_trials: trials drawn, uniformly with replacement, for each training call; paper 20.
+    iterations: gradient steps per training call (one call after every trial); paper 100.
+    target: "mc" = the paper's Monte-Carlo target r_i = gamma^(T-i) * r_T;
+        "td" = standard one-step TD with a target network.
+    target_sync: gradient steps between copies of the online into the target network
+        ("td" only); the default copies once per training call.
+    obs_scale: 9 positive divisors applied to the raw observation (fixed, never running
+        statistics): route lengths, max speed, max trial time, 1 for the flags.
+    shared_init: the aware model starts as an exact copy of the unaware one plus a zero
+        weight on the music input, so the models differ only through what the music teaches
+        (with a mood-blind driver they then cannot differ systematically). False draws the
+        two initialisations independently.
+    """
+
+    gamma: float = 0.9
+    hidden: int = 32
+    learning_rate: float = 1e-3
+    replay_trials: int = 20
+    iterations: int = 100
+    target: str = "mc"
+    target_sync: int = 100
+    obs_scale: tuple[float, ...] = DEFAULT_OBS_SCALE
+    shared_init: bool = True
+
+    def __post_init__(self) -> None:
+        # Accept any sequence for obs_scale but store a tuple so the config stays hashable.
+        object.__setattr__(self, "obs_scale", tuple(float(s) for s in self.obs_scale))
+        _check_real("gamma", self.gamma)
+        if not 0.0 < self.gamma <= 1.0:
+            raise AgentError(f"'gamma' must be in (0, 1] (got {self.gamma})")
+        _check_real("learning_rate", self.learning_rate)
+        if not self.learning_rate > 0.0:
+            raise AgentError(f"'learning_rate' must be > 0 (got {self.learning_rate})")
+        for name in ("hidden", "replay_trials", "iterations", "target_sync"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+                raise AgentError(f"'{name}' must be an integer >= 1 (got {value!r})")
+        if self.target not in TARGETS:
+            raise AgentError(f"unknown target {self.target!r}; available: {', '.join(TARGETS)}")
+        if len(self.obs_scale) != OBS_SIZE:
+            raise AgentError(
+                f"'obs_scale' must have {OBS_SIZE} values (got {len(self.obs_scale)})")
+        for i, s in enumerate(self.obs_scale):
+            if not (math.isfinite(s) and s > 0.0):
+                raise AgentError(f"'obs_scale[{i}]' must be finite and > 0 (got {s})")
+        if not isinstance(self.shared_init, bool):
+            raise AgentError(f"'shared_init' must be a bool (got {self.shared_init!r})")
+
+    def to_dict(self) -> dict[str, Any]:
+        return {**asdict(self), "obs_scale": list(self.obs_scale)}
+
+    @classmethod
+    def from_dict(cls, raw: dict[str, Any]) -> AgentConfig:
+        unknown = sorted(set(raw) - set(cls.__dataclass_fields__))
+        if unknown:
+            raise AgentError(f"unknown agent setting(s) {', '.join(map(repr, unknown))}; "
+                             f"available: {', '.join(cls.__dataclass_fields__)}")
+        return cls(**raw)
+
+
+def _check_real(name: str, value: object) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise AgentError(f"'{name}' must be a finite number (got {value!r})")
