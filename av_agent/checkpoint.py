@@ -1,0 +1,64 @@
+"""Checkpoints: one torch file holding everything a ``LearnerPair`` needs to carry on exactly.
+
+Stored: the config, the seed, both models (the flat parameter buffer), the TD target network,
+Adam's moments and step count, the whole replay memory and both random streams' states, so a
+loaded pair gives the same Q-values *and* continues training bit-identically. Only tensors and
+plain Python values go in, so it loads with ``torch.load(weights_only=True)``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import torch
+
+from av_agent.config import AgentConfig, AgentError
+
+if TYPE_CHECKING:
+    from av_agent.learner import LearnerPair
+
+FORMAT = "moodcross.av_agent.learner_pair/1"
+
+
+def save(pair: LearnerPair, path: Path) -> None:
+    t = pair.trainer
+    memory = pair.memory.state()
+    torch.save({
+        "format": FORMAT,
+        "config": pair.config.to_dict(),
+        "seed": pair.seed,
+        "flat": t.flat.clone(),
+        "target_flat": pair.target_flat.clone(),
+        "exp_avg": t.exp_avg.clone(),
+        "exp_avg_sq": t.exp_avg_sq.clone(),
+        "steps": t.steps,
+        "memory": {k: (torch.from_numpy(v) if isinstance(v, np.ndarray) else v)
+                   for k, v in memory.items()},
+        "replay_rng": pair.replay_rng.bit_generator.state,
+        "action_rng": pair.action_rng.bit_generator.state,
+        "state_dict": pair.state_dict(),  # for readers that only want the weights
+    }, path)
+
+
+def load(cls: type[LearnerPair], path: Path) -> LearnerPair:
+    try:
+        raw: dict[str, Any] = torch.load(path, weights_only=True)
+    except FileNotFoundError:
+        raise AgentError(f"no checkpoint at {path}") from None
+    if not isinstance(raw, dict) or raw.get("format") != FORMAT:
+        raise AgentError(f"{path} is not a LearnerPair checkpoint (format {FORMAT!r})")
+    pair = cls(AgentConfig.from_dict(raw["config"]), raw["seed"])
+    t = pair.trainer
+    # In-place copies: the trainer and the acting code hold views of these buffers.
+    t.flat.copy_(raw["flat"])
+    pair.target_flat.copy_(raw["target_flat"])
+    t.exp_avg.copy_(raw["exp_avg"])
+    t.exp_avg_sq.copy_(raw["exp_avg_sq"])
+    t.steps = int(raw["steps"])
+    pair.memory.load_state({k: (v.numpy() if isinstance(v, torch.Tensor) else v)
+                            for k, v in raw["memory"].items()})
+    pair.replay_rng.bit_generator.state = raw["replay_rng"]
+    pair.action_rng.bit_generator.state = raw["action_rng"]
+    return pair

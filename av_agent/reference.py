@@ -1,0 +1,51 @@
+"""The plain reference: what the fast path must equal, written the obvious way.
+
+Two ``nn.Sequential`` nets, ``torch.optim.Adam`` (defaults but the learning rate), ``MSELoss``
+and a standard autograd loop, one network after the other. The parity test trains this and
+``StackedTrainer`` from the same initial weights on the same batch and demands the same
+parameters; the benchmark times both on identical data.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import nn
+
+from av_agent.config import MODELS, UNAWARE_INPUTS
+from av_agent.network import Params, to_sequential
+
+
+class PlainPair:
+    """The unaware and aware nets as independent ``nn.Sequential`` + ``Adam`` pairs."""
+
+    def __init__(self, params: Params, learning_rate: float) -> None:
+        self.nets = [to_sequential(params, k) for k in range(len(MODELS))]
+        self.optims = [torch.optim.Adam(net.parameters(), lr=learning_rate) for net in self.nets]
+        self._loss = nn.MSELoss()
+        self._x: list[torch.Tensor] = []
+        self._a = torch.zeros(0, 1, dtype=torch.int64)
+        self._y: list[torch.Tensor] = []
+
+    def load(self, obs: np.ndarray, actions: np.ndarray, targets: np.ndarray) -> None:
+        """Normalised observations (N, 9), actions (N,), targets (N,) or (2, N)."""
+        x = torch.from_numpy(np.ascontiguousarray(obs, dtype=np.float32))
+        self._x = [x[:, :UNAWARE_INPUTS].contiguous(), x]
+        self._a = torch.from_numpy(np.asarray(actions, dtype=np.int64)).unsqueeze(1)
+        y = torch.as_tensor(np.asarray(targets, dtype=np.float32))
+        self._y = [y, y] if y.dim() == 1 else [y[0], y[1]]
+
+    def step(self) -> None:
+        """One gradient step of each network."""
+        for net, optim, x, y in zip(self.nets, self.optims, self._x, self._y):
+            q = net(x).gather(1, self._a).squeeze(1)
+            loss = self._loss(q, y)
+            optim.zero_grad()
+            loss.backward()
+            optim.step()
+
+    def state_dict(self) -> dict[str, torch.Tensor]:
+        """Same keys as ``LearnerPair.state_dict()``."""
+        return {f"{model}.{key}": value.detach().clone()
+                for model, net in zip(MODELS, self.nets)
+                for key, value in net.state_dict().items()}
