@@ -90,13 +90,22 @@ class _Car:
 _open_world: World | None = None
 
 
+def open_world() -> World | None:
+    """The world this process has open, if any."""
+    return _open_world
+
+
+class WorldAlreadyOpen(NetworkError):
+    """A second world was asked for while one is open in this process."""
+
+
 class World:
     """The libsumo simulation of one crossing. Only one may be open per process."""
 
     def __init__(self, spec: NetworkSpec) -> None:
         global _open_world
         if _open_world is not None:
-            raise NetworkError(
+            raise WorldAlreadyOpen(
                 "a moodcross world is already open in this process: libsumo runs one "
                 "simulation per process and a second start would silently replace the first; "
                 "close() it first, or run each world in its own process (for gymnasium: "
