@@ -19,7 +19,7 @@ import re
 from collections.abc import Collection, Mapping
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
-from typing import Any, ClassVar, NoReturn, Union
+from typing import Any, ClassVar, NoReturn
 
 try:
     import tomllib
@@ -28,7 +28,7 @@ except ModuleNotFoundError:  # Python 3.10: the identical `tomli` backport
 
 from moodcross.errors import ConfigError
 
-Scalar = Union[str, int, float, bool]
+Scalar = str | int | float | bool
 FIRST_MOODS = ("balanced", "happy", "sad")
 FIRST_MODELS = ("balanced", "unaware", "aware")
 TARGETS = ("mc", "td")
@@ -70,8 +70,10 @@ class NetworkSettings:
     #: a shipped network's name, or a path to a network spec .toml or a bare .net.xml
     #: (relative paths in a config file are relative to that file)
     spec: str = "crossing"
-    av_route: tuple[str, ...] = ()  # AV route edge ids; only for a bare .net.xml
-    human_route: tuple[str, ...] = ()  # human route edge ids; only for a bare .net.xml
+    #: AV / human route edge ids: required with a bare .net.xml; with a spec they replace
+    #: the spec's route (as sumo_net.load_network does); () keeps the spec's
+    av_route: tuple[str, ...] = ()
+    human_route: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         _check(self, "network.spec", str)
@@ -81,12 +83,12 @@ class NetworkSettings:
                     isinstance(edge, str) and edge for edge in route):
                 _fail(f"network.{name}", "a list of edge ids", route)
             object.__setattr__(self, name, tuple(route))
-        if (self.av_route or self.human_route) and not self.spec.endswith(".net.xml"):
-            raise ConfigError("'network.av_route' and 'network.human_route' are only used with "
-                              f"a bare .net.xml (got network.spec {self.spec!r})")
-        if bool(self.av_route) != bool(self.human_route):
-            raise ConfigError("'network.av_route' and 'network.human_route' must be given "
-                              f"together (got {list(self.av_route)}, {list(self.human_route)})")
+        if self.spec.endswith(".net.xml") and not (self.av_route and self.human_route):
+            # a bare net has no routes of its own; a spec's routes may be overridden
+            raise ConfigError("a bare .net.xml needs both 'network.av_route' and "
+                              f"'network.human_route' (got network.spec {self.spec!r}, "
+                              f"av_route={list(self.av_route)}, "
+                              f"human_route={list(self.human_route)})")
 
 
 @dataclass(frozen=True, kw_only=True)
