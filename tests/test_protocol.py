@@ -48,7 +48,7 @@ def test_each_block_has_one_song_and_one_mood_and_moods_alternate() -> None:
         blocks = {b: {(t.song, t.mood) for t in trials if t.block == b} for b in range(1, 17)}
         assert all(len(pair) == 1 for pair in blocks.values())
         moods = [next(iter(blocks[b]))[1] for b in range(1, 17)]
-        assert all(a != b for a, b in zip(moods, moods[1:]))
+        assert all(a != b for a, b in zip(moods, moods[1:], strict=False))
         assert all(song.startswith(mood + "-") for song, mood in
                    (next(iter(blocks[b])) for b in blocks))
 
@@ -91,8 +91,9 @@ def test_song_rotation_is_balanced_per_block_and_cell(first_mood: str, first_mod
                 heard = [r["songs"][block] for r in rows if r["songs"][block].startswith(mood)]
                 if heard:
                     assert spread(heard, [f"{mood}-{i}" for i in range(1, songs + 1)]) <= 1
-        for cell in {(r["first_mood"], r["first_model"]) for r in rows}:
-            offsets = [r["song_offset"] for r in rows if (r["first_mood"], r["first_model"]) == cell]
+        cells = [(r["first_mood"], r["first_model"]) for r in rows]
+        for cell in set(cells):
+            offsets = [r["song_offset"] for r, c in zip(rows, cells, strict=True) if c == cell]
             assert spread(offsets, list(range(songs))) <= 1
 
 
