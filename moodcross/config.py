@@ -159,7 +159,7 @@ class StudyConfig:
     explore_blocks: int = 8
     #: unrecorded practice trials before block 1, >= 0; the paper's ~3 minutes of practice
     warmup_trials: int = 0
-    songs_per_mood: int = 4  # songs in each mood's pool, >= 1, rotated across participants
+    songs_per_mood: int = 8  # songs in each mood's pool, >= 1; 8 = a different song per block
     #: keep training both models after each exploitation trial (paper: "At the end of each
     #: trial"); false freezes them once exploration ends
     train_during_exploitation: bool = True

@@ -70,7 +70,7 @@ def test_counterbalancing_is_balanced(n: int) -> None:
 
 
 def test_first_four_participants_fill_the_four_cells_in_order() -> None:
-    c = StudyConfig(participants=4)
+    c = StudyConfig(participants=4, songs_per_mood=4)
     assert [(counterbalance(c, p).first_mood, counterbalance(c, p).first_model)
             for p in range(4)] == [("happy", "unaware"), ("sad", "aware"),
                                    ("happy", "aware"), ("sad", "unaware")]
@@ -98,13 +98,13 @@ def test_song_rotation_is_balanced_per_block_and_cell(first_mood: str, first_mod
 
 
 def test_every_song_of_the_pool_is_played() -> None:
-    c = StudyConfig()
+    c = StudyConfig(songs_per_mood=4)
     for p in range(22):
         songs = Counter(t.song for t in recorded(c, p) if t.trial_in_block == 1)
         assert songs == {f"{m}-{i}": 2 for m in MOODS for i in range(1, 5)}
-    eight = StudyConfig(songs_per_mood=8)  # one different song per block, as in the paper
+    eight = StudyConfig()  # the default: one different song per block, as in the paper
     assert len({t.song for t in recorded(eight, 5)}) == 16
-    c22 = [r["songs"][0] for r in schedule_table(StudyConfig())]
+    c22 = [r["songs"][0] for r in schedule_table(StudyConfig(songs_per_mood=4))]
     assert set(c22) == {f"{m}-{i}" for m in MOODS for i in range(1, 5)}  # every song opens
 
 
