@@ -46,8 +46,8 @@ def _per_action(by_model: dict[str, dict[str, int]]) -> dict[str, Any]:
             [by_model[m][action], sum(by_model[m].values()) - by_model[m][action]] for m in LEARNED
         ]
         res = chi_square(table, list(LEARNED), [action, f"not {action}"]).to_dict()
-        sh = {m: _shares(by_model[m])[action] for m in LEARNED}
-        res["share_difference"] = None if None in sh.values() else sh["aware"] - sh["unaware"]
+        aware, unaware = (_shares(by_model[m])[action] for m in ("aware", "unaware"))
+        res["share_difference"] = None if aware is None or unaware is None else aware - unaware
         out[action] = res
     return out
 

@@ -11,6 +11,7 @@ file line where a bad value sits (line 1 is the header), e.g.
 
 from __future__ import annotations
 
+import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,7 +19,6 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-import tomllib
 
 from moodcross.errors import MoodcrossError
 

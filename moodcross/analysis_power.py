@@ -171,5 +171,5 @@ def robustness(trials: pd.DataFrame, seed: int) -> dict[str, Any]:
         )
     flags = [r["reproduced"] for r in out["runs"]]
     out["testable_runs"] = sum(f is not None for f in flags)
-    out["reproduced"] = sum(bool(f) for f in flags)
+    out["reproduced"] = sum(bool(f) for f in flags) if out["testable_runs"] else None
     return out

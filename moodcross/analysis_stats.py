@@ -100,7 +100,7 @@ def cohens_d(a: np.ndarray, b: np.ndarray) -> float | None:
 def welch(a: Any, b: Any) -> TestResult:
     """Welch's t-test of mean(a) vs mean(b); effect size Cohen's d (pooled SD)."""
     a, b = _clean(a), _clean(b)
-    detail = {"n_a": int(a.size), "n_b": int(b.size)}
+    detail: dict[str, Any] = {"n_a": int(a.size), "n_b": int(b.size)}
     if a.size < 2 or b.size < 2:
         return not_testable(WELCH, COHEN_D, "fewer than 2 values in a group", **detail)
     detail |= {
@@ -120,7 +120,7 @@ def welch(a: Any, b: Any) -> TestResult:
 def mann_whitney(a: Any, b: Any) -> TestResult:
     """Two-sided Mann-Whitney U; effect size the rank-biserial correlation."""
     a, b = _clean(a), _clean(b)
-    detail = {"n_a": int(a.size), "n_b": int(b.size)}
+    detail: dict[str, Any] = {"n_a": int(a.size), "n_b": int(b.size)}
     if a.size < 1 or b.size < 1:
         return not_testable(MWU, RANK_BISERIAL, "a group is empty", **detail)
     both = np.concatenate([a, b])
@@ -225,7 +225,7 @@ RISK_DIFF = "risk difference"  # rate_a - rate_b
 def fisher(k_a: int, n_a: int, k_b: int, n_b: int, alternative: str = "two-sided") -> TestResult:
     """Fisher's exact test of rate k_a/n_a vs k_b/n_b ('greater': a's rate is higher)."""
     alt = {"two-sided": "two-sided", "greater": "one-sided (H1: rate a > rate b)"}[alternative]
-    detail = {"k_a": int(k_a), "n_a": int(n_a), "k_b": int(k_b), "n_b": int(n_b)}
+    detail: dict[str, Any] = {"k_a": int(k_a), "n_a": int(n_a), "k_b": int(k_b), "n_b": int(n_b)}
     if n_a == 0 or n_b == 0:
         return not_testable(FISHER.format(alt=alt), RISK_DIFF, "a group has no trials", **detail)
     table = [[k_a, n_a - k_a], [k_b, n_b - k_b]]

@@ -50,13 +50,14 @@ def fig3(stats: dict[str, Any]) -> Figure:
         fontsize=10,
     )
     t = stats["phase_tests"]
+    pairs = (("explore", "unaware"), ("explore", "aware"), ("unaware", "aware"))
     note(
         fig,
-        "p (Welch t / Mann-Whitney U): "
+        "p, Welch t / Mann-Whitney U (two-sided):\n"
         + "; ".join(
-            f"{LABELS[a]} vs {LABELS[b]} {pval(t[f'{a}_vs_{b}']['welch_t']['p_value'])} / "
+            f"{a} vs {b} {pval(t[f'{a}_vs_{b}']['welch_t']['p_value'])} / "
             f"{pval(t[f'{a}_vs_{b}']['mann_whitney_u']['p_value'])}"
-            for a, b in (("explore", "unaware"), ("explore", "aware"), ("unaware", "aware"))
+            for a, b in pairs
         ),
     )
     headroom(ax)

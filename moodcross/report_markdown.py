@@ -157,8 +157,12 @@ def _power(s: dict[str, Any]) -> str:
         f"Robustness: the core test on {r['subsamples']} random subsamples of "
         f"{r['subsample_size']} of {r['participants']} participants (`{r['rng']}`, "
         f"seed {r['seed']}); {r['rule']}. "
-        f"**{r['reproduced']} of {r['subsamples']} reproduce** "
-        f"({r['testable_runs']} testable; paper: 10 of 10). {r['note']}"
+        + (
+            f"**{r['reproduced']} of {r['subsamples']} reproduce** "
+            if r["reproduced"] is not None
+            else "**not testable** "
+        )
+        + f"({r['testable_runs']} testable; paper: 10 of 10). {r['note']}"
     )
     return (
         text

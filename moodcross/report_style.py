@@ -74,6 +74,7 @@ def bars(
     """Bars with optional SE error bars and value labels; None draws an 'n/a' marker."""
     for i, (x, v, c) in enumerate(zip(xs, values, colors, strict=True)):
         if v is None:
+            ax.bar(x, 0.0, width=width, color="none")  # keeps the slot inside the axes
             ax.text(x, 0, "n/a", ha="center", va="bottom", fontsize=8, color="0.4")
             continue
         err = errors[i] if errors is not None else None
