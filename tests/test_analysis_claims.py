@@ -1,0 +1,141 @@
+"""The claims table's verdict rules: planted effects reproduce, null effects do not, missing
+data are not testable, and each rule's thresholds sit where docs/report.md says."""
+
+from __future__ import annotations
+
+import copy
+import re
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from moodcross.analysis import analyse
+from moodcross.analysis_claims import (
+    NOT_REPRODUCED,
+    NOT_TESTABLE,
+    PAPER,
+    REPRODUCED,
+    RULES,
+    claims,
+)
+from moodcross.analysis_load import load_run
+from moodcross.analysis_synth import SynthEffects, write_synthetic_run
+
+PAPER_TEXT = Path("/work/shared/paper/000_86d6da6c15fd9996.txt")
+
+
+def _stats(tmp: Path, **kw) -> dict:
+    return analyse(load_run(write_synthetic_run(tmp, **kw)))
+
+
+# Effects strong enough that every claim reproduces for any seed tried (0-7), so the test checks
+# the rules, not the luck of one seed; the aware model also crashes less (the paper's trend).
+PLANTED = SynthEffects(gain_sad_s=3.0, crash_aware=0.02)
+
+
+@pytest.fixture(scope="module")
+def planted(tmp_path_factory) -> dict:
+    return _stats(
+        tmp_path_factory.mktemp("planted") / "run", participants=10, seed=2, effects=PLANTED
+    )
+
+
+def verdicts(stats: dict) -> dict[int, str]:
+    return {c["id"]: c["verdict"] for c in claims(stats)}
+
+
+def test_one_row_per_claim_with_quote_rule_and_verdict(planted):
+    rows = claims(planted)
+    assert [r["id"] for r in rows] == [1, 2, 3, 4, 5, 6]
+    for r in rows:
+        assert r["verdict"] in (REPRODUCED, NOT_REPRODUCED, NOT_TESTABLE)
+        assert r["paper"] and r["rule"] and r["observed"]
+
+
+def test_planted_effects_reproduce_every_claim(planted):
+    assert verdicts(planted) == dict.fromkeys(range(1, 7), REPRODUCED)
+
+
+def test_null_effects_do_not_reproduce_model_claims(tmp_path):
+    v = verdicts(_stats(tmp_path / "null", participants=8, seed=2, effects=SynthEffects.none()))
+    assert v[1] == v[2] == v[3] == v[4] == NOT_REPRODUCED
+    assert v[5] == REPRODUCED  # no early BRAKE in either model
+    # (claim 6 with equal crash rates fails 5% of the time by construction; not asserted)
+
+
+def test_reckless_aware_model_fails_claim_6(tmp_path):
+    fx = SynthEffects(crash_aware=0.15)
+    assert (
+        verdicts(_stats(tmp_path / "reckless", participants=8, seed=2, effects=fx))[6]
+        == NOT_REPRODUCED
+    )
+
+
+def test_exploration_only_run_is_not_testable(tmp_path):
+    run_dir = write_synthetic_run(tmp_path / "early", participants=3, seed=2)
+    trials = pd.read_csv(run_dir / "trials.csv", dtype=str, keep_default_na=False)
+    decisions = pd.read_csv(run_dir / "decisions.csv", dtype=str, keep_default_na=False)
+    trials[trials["phase"] == "explore"].to_csv(run_dir / "trials.csv", index=False)
+    decisions[decisions["model"] == "random"].to_csv(run_dir / "decisions.csv", index=False)
+    assert verdicts(analyse(load_run(run_dir))) == dict.fromkeys(range(1, 7), NOT_TESTABLE)
+
+
+def test_claim1_needs_every_p_below_0001(planted):
+    s = copy.deepcopy(planted)
+    s["phase_tests"]["unaware_vs_aware"]["mann_whitney_u"]["p_value"] = 0.0011
+    assert verdicts(s)[1] == NOT_REPRODUCED
+    s["phase_tests"]["unaware_vs_aware"]["mann_whitney_u"]["p_value"] = 0.0009
+    assert verdicts(s)[1] == REPRODUCED
+    s["completion_time"]["by_phase"]["aware"]["mean"] = 1e6  # order broken
+    assert verdicts(s)[1] == NOT_REPRODUCED
+
+
+def test_claim2_and_3_need_positive_significant_interaction(planted):
+    s = copy.deepcopy(planted)
+    s["mood_tests"]["interaction"]["estimate"] = -1.0
+    s["speed"]["interaction"]["p_value"] = 0.05
+    v = verdicts(s)
+    assert v[2] == NOT_REPRODUCED and v[3] == NOT_REPRODUCED
+    s["speed"]["interaction"]["p_value"] = 0.049
+    s["speed"]["overall"]["mann_whitney_u"]["p_value"] = 0.2
+    assert verdicts(s)[3] == NOT_REPRODUCED
+
+
+def test_claim4_needs_every_direction(planted):
+    s = copy.deepcopy(planted)
+    s["actions"]["per_action"]["BRAKE"]["share_difference"] = -0.01
+    assert verdicts(s)[4] == NOT_REPRODUCED
+
+
+@pytest.mark.parametrize(
+    ("k", "verdict"), [(0, REPRODUCED), (10, REPRODUCED), (11, NOT_REPRODUCED)]
+)
+def test_claim5_threshold_is_one_percent(planted, k, verdict):
+    s = copy.deepcopy(planted)
+    s["early_brake"]["aware"] |= {"k": k, "n": 1000, "rate": k / 1000}
+    assert verdicts(s)[5] == verdict
+
+
+@pytest.mark.parametrize(("p", "verdict"), [(0.049, NOT_REPRODUCED), (0.05, REPRODUCED)])
+def test_claim6_one_sided_fisher_at_005(planted, p, verdict):
+    s = copy.deepcopy(planted)
+    s["crashes"]["aware_higher_one_sided"]["p_value"] = p
+    assert verdicts(s)[6] == verdict
+
+
+def test_rules_are_documented():
+    doc = Path(__file__).resolve().parents[1] / "docs" / "report.md"
+    text = " ".join(doc.read_text().split())
+    for rule in RULES.values():
+        assert rule in text
+
+
+@pytest.mark.skipif(not PAPER_TEXT.exists(), reason="paper text not available")
+def test_paper_quotes_are_verbatim():
+    paper = re.sub(r"\$\\textbf\{(\w+)\}\$", r"\1", PAPER_TEXT.read_text())
+    paper = " ".join(paper.split())
+    for quotes in PAPER.values():
+        for _, quote in quotes:
+            for fragment in quote.replace("[sic]", "").split("[...]"):
+                assert " ".join(fragment.split()) in paper
