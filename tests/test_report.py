@@ -1,0 +1,175 @@
+"""The report of a synthetic but complete run directory: figures, stats.json, report.md."""
+
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import matplotlib.image
+import pandas as pd
+import pytest
+
+from moodcross.analysis_claims import NOT_REPRODUCED, NOT_TESTABLE, REPRODUCED
+from moodcross.analysis_synth import SynthEffects, write_synthetic_run
+from moodcross.report import STATS_KEYS, write_report
+from moodcross.report_style import FIGURE_FILES
+
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+DOCS = Path(__file__).resolve().parents[1] / "docs" / "report.md"
+EXPECTED_FIGURES = {
+    "fig3_completion_by_phase.png",
+    "fig4_completion_by_mood.png",
+    "fig5_speed_difference.png",
+    "fig6_action_frequencies.png",
+    "fig7_stopline_actions.png",
+    "fig8_crash_rates.png",
+    "learning_curve.png",
+}
+
+
+@pytest.fixture(scope="module")
+def report_dir(tmp_path_factory) -> Path:
+    run = write_synthetic_run(
+        tmp_path_factory.mktemp("report") / "run",
+        participants=6,
+        seed=11,
+        effects=SynthEffects(gain_sad_s=3.0),
+    )
+    return write_report(run)
+
+
+def _strict_json(path: Path) -> dict:
+    def no_constant(name: str):
+        raise ValueError(f"non-JSON constant {name}")
+
+    return json.loads(path.read_text(encoding="utf-8"), parse_constant=no_constant)
+
+
+def test_report_dir_is_run_dir_report(report_dir):
+    assert report_dir.name == "report" and (report_dir.parent / "trials.csv").exists()
+
+
+def test_every_figure_is_a_valid_nonempty_png(report_dir):
+    assert set(FIGURE_FILES.values()) == EXPECTED_FIGURES
+    for name in EXPECTED_FIGURES:
+        path = report_dir / name
+        data = path.read_bytes()
+        assert data[:8] == PNG_SIGNATURE, name
+        assert len(data) > 10_000, name  # axes, text and bars, not a blank canvas
+        pixels = matplotlib.image.imread(path)
+        assert pixels.shape[0] >= 400 and pixels.shape[1] >= 500, name
+        assert pixels[..., :3].std() > 0.05, name  # not a single colour
+
+
+def test_stats_json_has_documented_keys_and_is_strict_json(report_dir):
+    stats = _strict_json(report_dir / "stats.json")
+    assert tuple(stats) == STATS_KEYS
+    assert stats["schema"] == "moodcross-report/1"
+    assert stats["figures"] == FIGURE_FILES
+    assert stats["run"]["participants"] == 6 and stats["run"]["n_trials"] == 6 * 192
+
+
+def test_docs_list_every_stats_key():
+    documented = set(re.findall(r"^\| `(\w+)` \|", DOCS.read_text(encoding="utf-8"), re.M))
+    assert set(STATS_KEYS) <= documented
+
+
+def _claims_rows(markdown: str) -> list[list[str]]:
+    section = markdown.split("## Claims of the paper", 1)[1].split("\n## ", 1)[0]
+    lines = [line for line in section.splitlines() if re.match(r"^\| \d \|", line)]
+    return [[c.strip() for c in line.strip("|").split(" | ")] for line in lines]
+
+
+def test_claims_table_has_a_verdict_per_claim(report_dir):
+    markdown = (report_dir / "report.md").read_text(encoding="utf-8")
+    rows = _claims_rows(markdown)
+    assert [r[0] for r in rows] == ["1", "2", "3", "4", "5", "6"]
+    stats = _strict_json(report_dir / "stats.json")
+    for row, claim in zip(rows, stats["claims"], strict=True):
+        assert row[-1] == f"**{claim['verdict']}**"
+        assert claim["verdict"] in (REPRODUCED, NOT_REPRODUCED, NOT_TESTABLE)
+        assert claim["paper"][0]["quote"][:40] in row[2]
+
+
+def test_report_md_shows_every_figure_and_the_numbers_of_stats_json(report_dir):
+    markdown = (report_dir / "report.md").read_text(encoding="utf-8")
+    for name in EXPECTED_FIGURES:
+        assert f"]({name})" in markdown
+    stats = _strict_json(report_dir / "stats.json")
+    core = stats["phase_tests"]["unaware_vs_aware"]["welch_t"]
+    assert f"{core['statistic']:.3f}" in markdown
+    assert f"**{stats['robustness']['reproduced']} of 10 reproduce**" in markdown
+    assert "Welch" in markdown and "Mann-Whitney" in markdown and "Fisher" in markdown
+
+
+def test_report_is_deterministic(report_dir, tmp_path):
+    again = write_report(report_dir.parent)
+    assert (again / "stats.json").read_text() == (report_dir / "stats.json").read_text()
+
+
+def test_degenerate_run_reports_not_testable_instead_of_crashing(tmp_path):
+    """Exploration only, every AV time identical: the report is still written."""
+    run_dir = write_synthetic_run(
+        tmp_path / "flat", participants=2, seed=1, blocks=4, trials_per_block=3
+    )
+    trials = pd.read_csv(run_dir / "trials.csv", dtype=str, keep_default_na=False)
+    trials["phase"] = "explore"
+    trials["crashed"], trials["timed_out"], trials["av_time"] = "0", "0", "12.0"
+    trials.to_csv(run_dir / "trials.csv", index=False)
+    decisions = pd.read_csv(run_dir / "decisions.csv", dtype=str, keep_default_na=False)
+    decisions.assign(model="random").to_csv(run_dir / "decisions.csv", index=False)
+    out = write_report(run_dir)
+    stats = _strict_json(out / "stats.json")
+    assert {c["verdict"] for c in stats["claims"]} == {NOT_TESTABLE}
+    assert not stats["phase_tests"]["explore_vs_unaware"]["welch_t"]["testable"]
+    assert stats["power"]["testable"] is False
+    assert "not testable" in (out / "report.md").read_text()
+    assert all((out / name).read_bytes()[:8] == PNG_SIGNATURE for name in EXPECTED_FIGURES)
+
+
+FULL_STUDY = """
+import sys, time
+from pathlib import Path
+start = time.perf_counter()
+from moodcross.report import write_report
+write_report(Path(sys.argv[1]))
+elapsed = time.perf_counter() - start
+bad = sorted(m for m in sys.modules
+             if m.split('.')[0] in {'torch', 'libsumo', 'traci', 'sumolib', 'sumo_net', 'av_agent',
+                                    'drivers', 'gymnasium'}
+             or m == 'matplotlib.pyplot')
+print(elapsed)
+print(','.join(bad))
+"""
+
+
+@pytest.fixture(scope="module")
+def full_study(tmp_path_factory) -> tuple[Path, float, str, float]:
+    """A 22-participant synthetic study reported in a fresh interpreter (imports included)."""
+    run_dir = write_synthetic_run(tmp_path_factory.mktemp("full") / "run", participants=22, seed=0)
+    start = time.perf_counter()
+    result = subprocess.run(
+        [sys.executable, "-c", FULL_STUDY, str(run_dir)], capture_output=True, text=True, check=True
+    )
+    wall = time.perf_counter() - start
+    inner, modules = (result.stdout.splitlines() + [""])[:2]
+    return run_dir, wall, modules, float(inner)
+
+
+def test_analysis_and_report_import_neither_torch_nor_libsumo(full_study):
+    """Checked after a whole report, so imports made on first use count too."""
+    _, _, modules, _ = full_study
+    assert modules == ""
+
+
+def test_full_size_study_within_ten_seconds(full_study):
+    run_dir, wall, _, inner = full_study
+    assert wall < 10.0, f"report took {wall:.1f} s (interpreter start and imports included)"
+    stats = _strict_json(run_dir / "report" / "stats.json")
+    assert stats["run"]["n_trials"] == 4224 and stats["run"]["n_decisions"] > 14_000
+    assert stats["robustness"]["subsample_size"] == 16
+    print(f"full study: {wall:.2f} s wall, {inner:.2f} s from import to report")
