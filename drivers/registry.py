@@ -1,0 +1,138 @@
+"""Find driver factories by name.
+
+A driver is named either by an entry point in the `moodcross.drivers` group (the built-ins
+are registered there exactly like third-party plugins) or by a `package.module:factory`
+string, which needs no installation. A factory is called as `factory(params, rng)` and
+returns a `Driver` (see `drivers.base`).
+"""
+
+from __future__ import annotations
+
+import difflib
+import importlib
+import importlib.metadata
+import inspect
+from collections.abc import Mapping
+from typing import Any, cast
+
+import numpy as np
+
+from drivers.base import Driver, DriverError, DriverFactory
+
+GROUP = "moodcross.drivers"
+
+
+def _entry_points() -> dict[str, importlib.metadata.EntryPoint]:
+    found: dict[str, importlib.metadata.EntryPoint] = {}
+    for ep in importlib.metadata.entry_points(group=GROUP):
+        other = found.get(ep.name)
+        if other is not None and other.value != ep.value:
+            raise DriverError(
+                f"driver name {ep.name!r} is registered twice in {GROUP!r}: "
+                f"{other.value!r} and {ep.value!r}; uninstall one of the packages"
+            )
+        found[ep.name] = ep
+    return found
+
+
+def driver_names() -> list[str]:
+    """The names of all installed drivers, sorted."""
+    return sorted(_entry_points())
+
+
+def available_drivers() -> dict[str, str]:
+    """Installed driver name -> one-line description (first line of the factory docstring).
+
+    A plugin that fails to load is listed with the reason instead of a description, so one
+    broken package does not hide the others.
+    """
+    out: dict[str, str] = {}
+    for name in driver_names():
+        try:
+            out[name] = describe(load_driver(name))
+        except DriverError as exc:
+            out[name] = f"(cannot be loaded: {exc})"
+    return out
+
+
+def describe(factory: object) -> str:
+    """The first line of a factory's docstring ('' if it has none)."""
+    doc = inspect.getdoc(factory) or ""
+    return doc.strip().splitlines()[0].strip() if doc.strip() else ""
+
+
+def load_driver(name: str) -> DriverFactory:
+    """The factory for `name`: an installed driver name or `package.module:factory`."""
+    if not isinstance(name, str) or not name.strip():
+        raise DriverError(f"a driver name must be a non-empty string (got {name!r})")
+    name = name.strip()
+    if ":" in name:
+        return _check_factory(name, _import_object(name))
+    eps = _entry_points()
+    ep = eps.get(name)
+    if ep is None:
+        names = sorted(eps)
+        close = difflib.get_close_matches(name, names, n=1, cutoff=0.5)
+        hint = f"; did you mean {close[0]!r}?" if close else ";"
+        listing = ", ".join(names) if names else "(none installed)"
+        raise DriverError(
+            f"unknown driver {name!r}{hint} available: {listing} (or give 'package.module:factory')"
+        )
+    try:
+        obj = ep.load()
+    except Exception as exc:  # a broken plugin may raise anything while importing
+        raise DriverError(
+            f"driver plugin {name!r} ({ep.value}) failed to load: {type(exc).__name__}: {exc}"
+        ) from exc
+    return _check_factory(f"{name} ({ep.value})", obj)
+
+
+def make_driver(name: str, params: Mapping[str, Any] | None, rng: np.random.Generator) -> Driver:
+    """Load `name`, build one participant's driver, and check it honours the contract."""
+    factory = load_driver(name)
+    driver = factory(dict(params or {}), rng)
+    lacks = [m for m in ("reset", "act") if not callable(getattr(driver, m, None))]
+    if lacks:
+        raise DriverError(
+            f"driver {name!r}: its factory returned {type(driver).__name__}, which lacks "
+            f"{' and '.join(m + '()' for m in lacks)}; a Driver has reset(*, mood, rng) "
+            f"and act(view)"
+        )
+    return driver
+
+
+def _import_object(spec: str) -> object:
+    module_name, _, attr = spec.partition(":")
+    if not module_name or not attr:
+        raise DriverError(f"driver {spec!r}: expected 'package.module:factory'")
+    try:
+        obj: object = importlib.import_module(module_name)
+    except ModuleNotFoundError as exc:
+        raise DriverError(f"driver {spec!r}: cannot import module {module_name!r} ({exc})") from exc
+    except Exception as exc:
+        raise DriverError(
+            f"driver {spec!r}: importing {module_name!r} failed: {type(exc).__name__}: {exc}"
+        ) from exc
+    for part in attr.split("."):
+        if not hasattr(obj, part):
+            raise DriverError(f"driver {spec!r}: module {module_name!r} has no attribute {attr!r}")
+        obj = getattr(obj, part)
+    return obj
+
+
+def _check_factory(label: str, obj: object) -> DriverFactory:
+    if not callable(obj):
+        raise DriverError(
+            f"driver {label}: {type(obj).__name__} object is not callable; an entry point "
+            f"must name a factory called as factory(params, rng) that returns a Driver"
+        )
+    try:
+        inspect.signature(obj).bind({}, None)
+    except TypeError:
+        raise DriverError(
+            f"driver {label}: factory {getattr(obj, '__name__', obj)!r} cannot be called as "
+            f"factory(params, rng)"
+        ) from None
+    except ValueError:  # no signature available (some builtins): trust it
+        pass
+    return cast(DriverFactory, obj)
