@@ -24,7 +24,7 @@ class DriverError(Exception):
     """A user mistake about drivers: unknown name, bad parameter, unreadable replay file."""
 
 
-class Mood(str, enum.Enum):
+class Mood(str, enum.Enum):  # noqa: UP042 (StrEnum needs Python 3.11)
     """The background music's mood pool (the paper's happy / sad song pools)."""
 
     HAPPY = "happy"
