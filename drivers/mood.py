@@ -1,0 +1,252 @@
+"""The mood-conditioned driver: the default simulated participant.
+
+Every step the driver asks one question, "may I go before the AV?", and acts on a changed
+answer only after its reaction delay (plus its hesitation when it is standing still with the
+AV near). It goes when the AV has crossed, is stopped, is braking to a stop before its path,
+or is far enough away: the AV's time to reach the driver's path (its distance over its
+current speed, as a person would judge it) must exceed the driver's own time to clear the
+conflict zone by the accepted gap. Otherwise it yields: it keeps its speed while it can
+still stop comfortably and brakes to stand just before its stop line. Once it can no longer
+stop comfortably it is committed and drives through, unless a collision is certain and a
+hard stop before the AV's path is still possible. Stopped past its stop line while the AV
+comes, it backs up a little. Having waited `max_wait` seconds it goes anyway.
+
+The music shifts the traits (`drivers.traits`): under sad music the driver cruises slower,
+waits for a larger gap and hesitates longer; under happy music the reverse.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from drivers.base import BRAKE, CommandKind, DriverCommand, DriverView, Mood
+from drivers.params import parse_params
+from drivers.traits import MoodParams, Traits, TrialTraits, draw_traits, trial_traits
+
+_FORWARD = CommandKind.FORWARD
+_INF = math.inf
+
+
+class MoodDriver:
+    """One simulated participant whose driving the background music shifts.
+
+    `mood_effect=False` gives the control driver: identical traits and random draws, but
+    the music changes nothing.
+    """
+
+    __slots__ = (
+        "params",
+        "traits",
+        "mood_effect",
+        "trial",
+        "mood",
+        "_cruise",
+        "_accel",
+        "_gap",
+        "_hes",
+        "_delay",
+        "_cruise_cmd",
+        "_reverse_cmd",
+        "_go",
+        "_pending",
+        "_pending_since",
+        "_committed",
+        "_stopped_since",
+        "_backing",
+        "_backup_from",
+        "_backed_up",
+        "_prev_other_speed",
+    )
+
+    def __init__(self, traits: Traits, params: MoodParams, *, mood_effect: bool = True) -> None:
+        self.params = params
+        self.traits = traits
+        self.mood_effect = mood_effect
+        self._accel = traits.accel
+        self._delay = traits.reaction_delay
+        self._reverse_cmd = DriverCommand.reverse(params.backup_speed)
+        self.reset(mood=Mood.HAPPY, rng=np.random.default_rng(0))
+
+    def reset(self, *, mood: Mood, rng: np.random.Generator) -> None:
+        """Start a trial: apply the music's shift and draw this trial's noise."""
+        self.mood = Mood.parse(mood)
+        self.trial: TrialTraits = trial_traits(
+            self.traits, self.params, self.mood, rng, mood_effect=self.mood_effect
+        )
+        self._cruise = self.trial.cruise_speed
+        self._gap = self.trial.accepted_gap
+        self._hes = self.trial.hesitation
+        self._cruise_cmd = DriverCommand(_FORWARD, self._cruise)
+        self._go: bool | None = None  # the decision acted on; None before the first step
+        self._pending = False
+        self._pending_since = 0.0
+        self._committed = False
+        self._stopped_since = -1.0
+        self._backing = False
+        self._backup_from = 0.0
+        self._backed_up = False
+        self._prev_other_speed = -1.0
+
+    # ---------------------------------------------------------------- the step
+    def act(self, view: DriverView) -> DriverCommand:
+        p = self.params
+        t = view.time
+        dt = view.dt
+        x = view.own_distance
+        v = view.own_speed
+        clear = view.clear_distance
+        if x >= clear:  # through the conflict zone: just drive
+            return self._ramp(v, dt, self._cruise)
+
+        speed = v if v > 0.0 else -v
+        stopped = speed < p.stopped_speed
+        if stopped:
+            if self._stopped_since < 0.0:
+                self._stopped_since = t
+        else:
+            self._stopped_since = -1.0
+
+        vo = view.other_speed
+        prev = self._prev_other_speed
+        self._prev_other_speed = vo
+        margin = p.path_margin
+        own_gap = -x - margin  # own front to the AV's path
+
+        # -- 1. what would I like to do?
+        av_in_path = False
+        near = False
+        if view.other_crossed or view.other_finished:
+            want = True
+        else:
+            xo = view.other_distance
+            near = -xo < p.near_distance
+            d_o = -xo - margin  # AV's front to my path
+            if d_o <= 0.0:  # the AV is in my path
+                want = False
+                av_in_path = True
+            elif vo <= p.stopped_speed:
+                want = True
+            else:
+                decel_o = (prev - vo) / dt if prev >= 0.0 else 0.0
+                if decel_o > p.brake_cue and vo * vo < 2.0 * decel_o * d_o:
+                    want = True  # braking to a stop before my path
+                else:
+                    t_me = self._time_to(clear - x, v)
+                    if self._committed:
+                        # keep going unless the AV looms (judged exactly then), a crash is
+                        # certain, and a hard stop before the AV's path still works
+                        want = not (
+                            d_o < vo * p.alarm_time
+                            and d_o < vo * t_me
+                            and v * v < 2.0 * p.hard_decel * own_gap
+                        )
+                    else:
+                        ref = p.speed_reference
+                        seen = vo if vo <= ref else ref + p.speed_judgement * (vo - ref)
+                        want = d_o / seen - t_me >= self._gap
+        if (
+            not want
+            and not av_in_path
+            and self._stopped_since >= 0.0
+            and t - self._stopped_since >= p.max_wait
+        ):
+            want = True  # waited long enough: go, unless the AV stands in the way
+
+        # -- 2. act on a changed decision only after the reaction delay (and hesitation)
+        go = self._go
+        if go is None:
+            go = self._go = want
+            self._pending = want
+        elif want != go:
+            if want != self._pending:
+                self._pending = want
+                self._pending_since = t
+            hold = self._delay
+            since = self._pending_since
+            if want and stopped and near:
+                hold += self._hes
+                if self._stopped_since > since:
+                    since = self._stopped_since
+            if t - since >= hold - 1e-9:
+                go = self._go = want
+                if not go:
+                    self._committed = False
+        else:
+            self._pending = want
+
+        # -- 3. drive
+        stopline = view.stopline_distance
+        if self._backing:
+            if go or x <= stopline or self._backup_from - x >= p.backup_distance:
+                self._backing = False
+                self._backed_up = True
+            else:
+                return self._reverse_cmd
+        if go:
+            if not self._committed:
+                room = stopline - p.stop_standoff - x
+                if x > stopline or v * v >= 2.0 * p.comfort_decel * room:
+                    self._committed = True
+            return self._ramp(v, dt, self._cruise)
+
+        # yielding
+        if av_in_path:
+            return BRAKE
+        if not stopped and v * v > 2.0 * p.hard_decel * own_gap:
+            # cannot stop before the AV's path any more: drive through
+            self._go = self._pending = self._committed = True
+            return self._ramp(v, dt, self._cruise)
+        if (
+            stopped
+            and not self._backed_up
+            and x > stopline + 0.5
+            and not (view.other_crossed or view.other_finished)
+            and vo > p.stopped_speed
+            and t - self._stopped_since >= self._delay
+        ):
+            self._backing = True
+            self._backup_from = x
+            return self._reverse_cmd
+        room = stopline - p.stop_standoff - x
+        if room <= 0.0:
+            return BRAKE
+        target = math.sqrt(2.0 * p.comfort_decel * room)
+        if target < p.stopped_speed:
+            return BRAKE
+        return self._ramp(v, dt, target if target < self._cruise else self._cruise)
+
+    # ---------------------------------------------------------------- helpers
+    def _ramp(self, v: float, dt: float, target: float) -> DriverCommand:
+        """Raise the speed towards `target` at the driver's own acceleration."""
+        s = (v if v > 0.0 else 0.0) + self._accel * dt
+        if s >= target:
+            return self._cruise_cmd if target == self._cruise else DriverCommand(_FORWARD, target)
+        return DriverCommand(_FORWARD, s)
+
+    def _time_to(self, dist: float, v: float) -> float:
+        """Own time to drive `dist` metres, accelerating from `v` to the cruise speed."""
+        if dist <= 0.0:
+            return 0.0
+        a = self._accel
+        vc = self._cruise
+        if v < 0.0:
+            v = 0.0
+        if v >= vc:
+            return dist / v
+        s_ramp = (vc * vc - v * v) / (2.0 * a)
+        if dist <= s_ramp:
+            return (math.sqrt(v * v + 2.0 * a * dist) - v) / a
+        return (vc - v) / a + (dist - s_ramp) / vc
+
+
+def make_mood_driver(params: Mapping[str, Any], rng: np.random.Generator) -> MoodDriver:
+    """Mood-conditioned driver (default): sad music -> slower, more cautious; happy -> bolder.
+
+    Draws one participant's traits from the population in `MoodParams` using `rng`.
+    """
+    p = parse_params(MoodParams, params, driver="mood")
+    return MoodDriver(draw_traits(p, rng), p, mood_effect=True)

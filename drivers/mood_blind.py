@@ -1,0 +1,28 @@
+"""The control driver: the mood driver with the music's effect switched off.
+
+Same parameters, same trait draws (so a participant seeded alike has the same traits under
+`mood` and `mood-blind`), same per-trial random draws; only the shift by the music is
+zero. Under happy and sad music it therefore gives identical commands for identical views
+and generators. The `mood_*_effect` parameters are accepted (so one parameter set serves
+both drivers) and have no effect.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from drivers.mood import MoodDriver
+from drivers.params import parse_params
+from drivers.traits import MoodParams, draw_traits
+
+
+def make_mood_blind_driver(params: Mapping[str, Any], rng: np.random.Generator) -> MoodDriver:
+    """Mood-blind control driver: the mood driver's traits and logic, music has no effect.
+
+    Takes the same parameters as `mood`; the mood-effect ones are ignored.
+    """
+    p = parse_params(MoodParams, params, driver="mood-blind")
+    return MoodDriver(draw_traits(p, rng), p, mood_effect=False)
