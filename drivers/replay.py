@@ -1,0 +1,174 @@
+"""Replay a recorded drive from a CSV file.
+
+Format (see docs/drivers.md): a header row, then one row per simulation step. Columns:
+`time` (s, increasing by the simulation step) and `position` (m along the own route from
+its start) or `speed` (m/s, negative = reversing). With both, `position` is used. Other
+columns are ignored; blank lines and lines starting with `#` are skipped.
+
+With positions, each step commands the speed that takes the car from where it actually is
+to the next recorded position, so the replay corrects itself when SUMO's accel/decel limits
+hold it back. With speeds, each step commands the recorded speed. After the last row the
+driver holds the last speed, or brakes if it was 0.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from drivers.base import BRAKE, DriverCommand, DriverError, DriverView, Mood
+from drivers.params import param, parse_params
+
+EXAMPLE_REPLAY = Path(str(resources.files("drivers") / "data" / "example_replay.csv"))
+"""The shipped example: a ~15 s drive over ~160 m at 0.1 s steps."""
+
+DT_TOLERANCE = 1e-3
+"""Largest accepted difference between a row's time step and the simulation step, s."""
+
+
+@dataclass(frozen=True, slots=True)
+class ReplayParams:
+    file: Path = param(EXAMPLE_REPLAY, doc="CSV file with columns time and position or speed")
+
+
+@dataclass(frozen=True, slots=True)
+class Recording:
+    """A parsed replay file."""
+
+    path: Path
+    times: tuple[float, ...]
+    values: tuple[float, ...]
+    column: str
+    """'position' or 'speed'."""
+    lines: tuple[int, ...]
+    """The file's line number of each row (for error messages)."""
+
+
+def _command(speed: float) -> DriverCommand:
+    if -1e-9 < speed < 1e-9:
+        return BRAKE
+    return DriverCommand.forward(speed) if speed > 0.0 else DriverCommand.reverse(speed)
+
+
+def read_recording(path: Path) -> Recording:
+    """Parse and check a replay CSV; `DriverError` names the file and line of a problem."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise DriverError(f"replay file {path}: not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise DriverError(f"replay file {path}: cannot be read ({exc})") from None
+    rows = [
+        (n, r)
+        for n, r in enumerate(csv.reader(text.splitlines()), start=1)
+        if r and any(c.strip() for c in r) and not r[0].lstrip().startswith("#")
+    ]
+    if not rows:
+        raise DriverError(
+            f"replay file {path}: empty; expected a header 'time,position' "
+            f"or 'time,speed' and one row per step"
+        )
+    header_line, header = rows[0]
+    names = [h.strip().lower() for h in header]
+    if "time" not in names or not ({"position", "speed"} & set(names)):
+        missing = "time" if "time" not in names else "position or speed"
+        raise DriverError(
+            f"{path}:{header_line}: missing column {missing!r} in header "
+            f"{','.join(header)!r}; expected time and position or speed"
+        )
+    column = "position" if "position" in names else "speed"
+    ti, vi = names.index("time"), names.index(column)
+    times: list[float] = []
+    values: list[float] = []
+    lines: list[int] = []
+    for line, row in rows[1:]:
+        cells = []
+        for i, name in ((ti, "time"), (vi, column)):
+            if i >= len(row) or not row[i].strip():
+                raise DriverError(f"{path}:{line}: missing value in column {name!r}")
+            try:
+                value = float(row[i])
+            except ValueError:
+                raise DriverError(
+                    f"{path}:{line}: column {name!r} is not a number ({row[i].strip()!r})"
+                ) from None
+            if not math.isfinite(value):
+                raise DriverError(f"{path}:{line}: column {name!r} is not finite ({row[i]!r})")
+            cells.append(value)
+        t, value = cells
+        if times and t <= times[-1]:
+            raise DriverError(
+                f"{path}:{line}: time {t:g} s is not after the previous row's "
+                f"{times[-1]:g} s; times must increase"
+            )
+        times.append(t)
+        values.append(value)
+        lines.append(line)
+    if len(times) < 2:
+        raise DriverError(f"replay file {path}: needs at least 2 data rows (got {len(times)})")
+    return Recording(path, tuple(times), tuple(values), column, tuple(lines))
+
+
+class ReplayDriver:
+    """Drives a recorded trajectory; ignores the music and the AV."""
+
+    __slots__ = ("recording", "_checked_dt", "_commands", "_final", "_positions", "_n")
+
+    def __init__(self, recording: Recording) -> None:
+        self.recording = recording
+        self._checked_dt: float | None = None
+        rec = recording
+        self._n = len(rec.times)
+        if rec.column == "speed":
+            self._commands: tuple[DriverCommand, ...] = tuple(_command(s) for s in rec.values)
+            self._positions: tuple[float, ...] = ()
+            self._final = self._commands[-1]
+        else:
+            self._commands = ()
+            self._positions = rec.values
+            self._final = BRAKE  # set once the step is known (needs dt)
+
+    def reset(self, *, mood: Mood, rng: np.random.Generator) -> None:
+        Mood.parse(mood)
+
+    def _check_dt(self, dt: float) -> None:
+        rec = self.recording
+        for k in range(1, self._n):
+            step = rec.times[k] - rec.times[k - 1]
+            if abs(step - dt) > DT_TOLERANCE:
+                raise DriverError(
+                    f"{rec.path}:{rec.lines[k]}: time step {step:g} s does not match the "
+                    f"simulation step {dt:g} s; record one row per step"
+                )
+        if rec.column == "position":
+            last = (self._positions[-1] - self._positions[-2]) / dt
+            self._final = _command(last)
+        self._checked_dt = dt
+
+    def act(self, view: DriverView) -> DriverCommand:
+        dt = view.dt
+        if self._checked_dt != dt:
+            self._check_dt(dt)
+        k = int(view.time / dt + 0.5)
+        if self._commands:  # speeds: the row of this step, then the last row
+            return self._commands[k] if k < self._n else self._final
+        if k >= self._n - 1:  # positions: past the last row, hold the last speed
+            return self._final
+        return _command((self._positions[k + 1] - view.route_position) / dt)
+
+
+def make_replay_driver(params: Mapping[str, Any], rng: np.random.Generator) -> ReplayDriver:
+    """Replay a recorded drive from a CSV file (time + position or speed per step).
+
+    Parameter `file`: the CSV (default: the shipped example drive).
+    """
+    p = parse_params(ReplayParams, params, driver="replay")
+    return ReplayDriver(read_recording(p.file))
