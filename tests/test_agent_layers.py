@@ -1,0 +1,30 @@
+"""The layer rule: av_agent imports torch and numpy, nothing of the project, never SUMO;
+importing it or building a learner leaves torch's thread count alone; the benchmark runs."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+
+ROOT = Path(__file__).resolve().parents[1]
+FORBIDDEN = ("sumo_net", "drivers", "moodcross", "libsumo", "traci", "sumolib", "gymnasium")
+
+
+def test_av_agent_imports_nothing_of_the_project_and_leaves_threads_alone() -> None:
+    code = ("import sys, torch; n = torch.get_num_threads(); import av_agent, av_agent.bench; "
+            "av_agent.LearnerPair(av_agent.AgentConfig(), 0); "
+            "print(n == torch.get_num_threads()); print(' '.join(sorted(sys.modules)))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, cwd=ROOT).stdout.splitlines()
+    assert out[0] == "True"
+    loaded = {name.split(".")[0] for name in out[1].split()}
+    assert not loaded & set(FORBIDDEN), loaded & set(FORBIDDEN)
+
+
+def test_benchmark_quick_run_prints_the_json_last(tmp_path) -> None:
+    out = subprocess.run([sys.executable, str(ROOT / "scripts" / "bench_agent.py"), "--quick"],
+                         capture_output=True, text=True, check=True, cwd=tmp_path).stdout
+    result = json.loads(out.strip().splitlines()[-1])
+    assert set(result) == {"us_per_step", "plain_us_per_step", "speedup", "participant_train_s"}
+    assert result["speedup"] > 1.0 and result["participant_train_s"] > 0.0
