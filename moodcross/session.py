@@ -1,0 +1,162 @@
+"""One simulated participant's session: the schedule, driven through `CrossingEnv` (the same
+reset/step an outside RL library uses), with the two learners acting and training as the
+paper says, every finished trial handed to a sink as records."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+
+from av_agent import AgentConfig, LearnerPair
+from moodcross import seeds
+from moodcross.config import StudyConfig
+from moodcross.errors import MoodcrossError
+from moodcross.protocol import TrialPlan, participant_schedule
+from moodcross.records import Row, format_rows, read_lines, repair_parts, PartWriter
+from sumo_net.env import ACTIONS, CrossingEnv, observation_scale
+from sumo_net.spec import NetworkSpec, load_network
+
+
+class Sink(Protocol):
+    def write_trial(self, trial_row: Row, decision_rows: list[Row]) -> None: ...
+
+
+def study_network(config: StudyConfig) -> NetworkSpec:
+    net = config.network
+    return load_network(net.spec, av_route=net.av_route or None,
+                        human_route=net.human_route or None)
+
+
+def agent_config(config: StudyConfig, spec: NetworkSpec) -> AgentConfig:
+    a = config.agent
+    return AgentConfig(gamma=a.gamma, hidden=a.hidden, learning_rate=a.learning_rate,
+                       replay_trials=a.replay_trials, iterations=max(a.iterations, 1),
+                       target=a.target, target_sync=a.target_sync,
+                       obs_scale=observation_scale(spec), shared_init=a.shared_init)
+
+
+def make_env(config: StudyConfig, participant: int, spec: NetworkSpec) -> CrossingEnv:
+    return CrossingEnv(spec, driver=config.driver.name, driver_params=dict(config.driver.params),
+                       music_aware=True,
+                       driver_seed=seeds.int_seed(config.seed, participant, "driver-traits"))
+
+
+@dataclass(frozen=True)
+class TrialOutcome:
+    trial_row: Row
+    decision_rows: list[Row]
+
+
+def run_trial(env: CrossingEnv, agent: LearnerPair, config: StudyConfig, participant: int,
+              plan: TrialPlan) -> tuple[TrialOutcome, np.ndarray, np.ndarray, float]:
+    """Play one trial; return its records and what the learners store of it."""
+    obs, info = env.reset(seed=seeds.int_seed(config.seed, participant, "env", *plan.seed_key),
+                          options={"mood": plan.mood})
+    model = "random" if plan.warmup else plan.model
+    observations, actions, rows = [], [], []
+    while True:
+        if model == "random":
+            action, q = agent.random_action(), None
+        else:
+            action, q = agent.greedy(obs, model)
+        observations.append(obs)
+        actions.append(action)
+        qs = (None, None, None) if q is None else tuple(np.float32(v) for v in q)
+        rows.append((participant, plan.trial, len(rows), info["point"], ACTIONS[action], model,
+                     obs[4], obs[0], obs[1], obs[2], obs[3], *qs))
+        obs, _, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            break
+    s = info["summary"]
+    trial_row = (participant, plan.trial, plan.block, plan.song, plan.mood, plan.phase,
+                 s["av_time"], s["human_time"], s["crashed"], s["timed_out"],
+                 float(s["av_mean_speed"]), float(s["human_mean_speed"]), float(s["reward"]),
+                 len(rows))
+    return (TrialOutcome(trial_row, rows), np.stack(observations),
+            np.asarray(actions, dtype=np.int64), float(s["reward"]))
+
+
+def run_participant(config: StudyConfig, participant: int, sink: Sink,
+                    tick: Callable[[], None] | None = None,
+                    spec: NetworkSpec | None = None) -> LearnerPair:
+    """Run one participant's whole schedule; return the trained learner pair."""
+    import torch
+
+    torch.set_num_threads(1)  # bit-identical training needs one thread per process
+    spec = spec or study_network(config)
+    agent = LearnerPair(agent_config(config, spec),
+                        seed=seeds.int_seed(config.seed, participant, "agent-init"))
+    env = make_env(config, participant, spec)
+    plan = None
+    try:
+        for plan in participant_schedule(config, participant):
+            outcome, observations, actions, reward = run_trial(env, agent, config,
+                                                               participant, plan)
+            if plan.warmup:
+                continue
+            agent.add_trial(observations, actions, reward)
+            if config.agent.iterations > 0 and (plan.phase == "explore"
+                                                or config.train_during_exploitation):
+                agent.train()
+            sink.write_trial(outcome.trial_row, outcome.decision_rows)
+            if tick is not None:
+                tick()
+    except Exception as exc:
+        where = f"participant {participant}" + (f", trial {plan.trial}" if plan else "")
+        raise ParticipantFailed(f"{where}: {exc}", participant=participant,
+                                trial=plan.trial if plan else None) from exc
+    finally:
+        env.close()
+    return agent
+
+
+class ParticipantFailed(MoodcrossError):
+    def __init__(self, message: str, participant: int = -1, trial: int | None = None) -> None:
+        super().__init__(message)
+        self.participant, self.trial = participant, trial
+
+    def __reduce__(self):  # keep the fields across process boundaries
+        return (type(self), (str(self), self.participant, self.trial))
+
+
+class ResumingWriter:
+    """A participant's part-file writer that, on resume, checks the re-run's first trials
+    against the ones already on disk (they must be identical: same config, same seeds) and
+    appends only what is new."""
+
+    def __init__(self, run_dir: Path, participant: int) -> None:
+        self.participant = participant
+        kept = repair_parts(run_dir, participant)
+        self._kept_trials = kept
+        last = int(kept[-1].split(",")[1]) if kept else 0
+        decisions = read_lines(run_dir / "parts" / f"p{participant:03d}.decisions.csv")
+        self._kept_decisions: dict[int, list[str]] = {}
+        for line in decisions:
+            self._kept_decisions.setdefault(int(line.split(",")[1]), []).append(line)
+        self._last_kept = last
+        self._writer = PartWriter(run_dir, participant)
+        self.n_trials = 0
+        self.n_decisions = 0
+
+    def write_trial(self, trial_row: Row, decision_rows: list[Row]) -> None:
+        trial = int(trial_row[1])  # type: ignore[call-overload]
+        self.n_trials += 1
+        self.n_decisions += len(decision_rows)
+        if trial <= self._last_kept:
+            fresh = format_rows([trial_row]).rstrip("\n")
+            kept = self._kept_trials[self.n_trials - 1]
+            fresh_decisions = format_rows(decision_rows).splitlines()
+            if fresh != kept or fresh_decisions != self._kept_decisions.get(trial, []):
+                raise MoodcrossError(
+                    f"participant {self.participant}, trial {trial}: the resumed run differs "
+                    "from the recorded one; the run directory was written by another version "
+                    "or configuration (start afresh with --force)")
+            return
+        self._writer.write_trial(trial_row, decision_rows)
+
+    def close(self) -> None:
+        self._writer.close()

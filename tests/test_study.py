@@ -1,0 +1,207 @@
+"""The study end to end through the CLI on real SUMO: tables, determinism across runs,
+workers and participant counts, resume after kill -9, refusals, and the Ray backend."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from moodcross.records import DECISION_COLUMNS, TRIAL_COLUMNS
+
+SMALL = """
+participants = {participants}
+blocks = 4
+trials_per_block = {tpb}
+explore_blocks = 2
+seed = 5
+"""
+
+
+def small_config(tmp_path: Path, participants: int = 2, tpb: int = 3, extra: str = "") -> Path:
+    path = tmp_path / f"small-{participants}-{tpb}.toml"
+    path.write_text(SMALL.format(participants=participants, tpb=tpb) + extra)
+    return path
+
+
+def moodcross(*args: str, check: bool = True, **kwargs) -> subprocess.CompletedProcess:
+    proc = subprocess.run([sys.executable, "-m", "moodcross.cli", *args], capture_output=True,
+                          text=True, **kwargs)
+    if check and proc.returncode != 0:
+        raise AssertionError(f"moodcross {' '.join(args)} failed:\n{proc.stderr}")
+    return proc
+
+
+def run(tmp_path: Path, name: str, config: Path, *flags: str) -> Path:
+    out = tmp_path / name
+    moodcross("run", "--config", str(config), "--out", str(out), "--quiet", "--no-report",
+              *flags)
+    return out
+
+
+def tables(run_dir: Path) -> tuple[str, str]:
+    return ((run_dir / "trials.csv").read_text(), (run_dir / "decisions.csv").read_text())
+
+
+def test_small_run_writes_the_documented_tables(tmp_path: Path) -> None:
+    out = run(tmp_path, "run", small_config(tmp_path), "--workers", "2")
+    trials = pd.read_csv(out / "trials.csv")
+    decisions = pd.read_csv(out / "decisions.csv")
+    assert tuple(trials.columns) == TRIAL_COLUMNS
+    assert tuple(decisions.columns) == DECISION_COLUMNS
+    assert len(trials) == 2 * 12 and sorted(trials.participant.unique()) == [0, 1]
+    assert list(trials.trial[trials.participant == 0]) == list(range(1, 13))
+    assert set(trials.phase) == {"explore", "unaware", "aware"}
+    assert (trials.groupby("participant").phase.value_counts().unstack()
+            == pd.DataFrame({"aware": [3, 3], "explore": [6, 6], "unaware": [3, 3]})).all().all()
+    finished = trials[trials.crashed == 0]
+    assert finished.av_time.between(5, 60).all() and finished.human_time.notna().all()
+    assert trials[trials.crashed == 1].av_time.isna().all()
+    assert (trials.reward <= -trials.av_time.fillna(0)).all()
+    assert trials.n_decisions.sum() == len(decisions)
+    assert set(decisions.point) <= {"start", "mid", "stopline", "after_brake"}
+    greedy = decisions[decisions.model != "random"]
+    assert greedy[["q_fast", "q_slow", "q_brake"]].notna().all().all()
+    assert decisions[decisions.model == "random"].q_fast.isna().all()
+    assert (decisions.groupby(["participant", "trial"]).point.first() == "start").all()
+    assert (out / "config.toml").exists() and (out / "manifest.json").exists()
+    assert (out / "checkpoints" / "p000.pt").exists() and (out / "checkpoints" / "p001.pt").exists()
+
+
+def test_same_config_same_tables_for_1_and_2_workers(tmp_path: Path) -> None:
+    config = small_config(tmp_path)
+    a = run(tmp_path, "a", config, "--workers", "1")
+    b = run(tmp_path, "b", config, "--workers", "2")
+    c = run(tmp_path, "c", config, "--workers", "2")
+    assert tables(a) == tables(b) == tables(c)
+
+
+def test_a_participant_does_not_depend_on_how_many_run(tmp_path: Path) -> None:
+    two = pd.read_csv(run(tmp_path, "two", small_config(tmp_path, 2)) / "trials.csv")
+    four = pd.read_csv(run(tmp_path, "four", small_config(tmp_path, 4)) / "trials.csv")
+    assert len(four) == 48
+    pd.testing.assert_frame_equal(two, four[four.participant < 2].reset_index(drop=True))
+
+
+def test_resume_after_kill_equals_an_uninterrupted_run(tmp_path: Path) -> None:
+    config = small_config(tmp_path, 2, tpb=10)
+    whole = run(tmp_path, "whole", config, "--workers", "1")
+    out = tmp_path / "killed"
+    proc = subprocess.Popen([sys.executable, "-m", "moodcross.cli", "run", "--config",
+                             str(config), "--out", str(out), "--quiet", "--no-report",
+                             "--workers", "1"], start_new_session=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    part = out / "parts" / "p000.trials.csv"
+    deadline = time.time() + 60
+    while time.time() < deadline and (not part.exists() or part.read_text().count("\n") < 8):
+        time.sleep(0.01)
+    os.killpg(proc.pid, signal.SIGKILL)  # the runner and its worker, mid-run
+    proc.wait()
+    kept = part.read_text().count("\n")
+    assert 8 <= kept < 40 and not (out / "trials.csv").exists()
+    moodcross("run", "--config", str(config), "--out", str(out), "--quiet", "--no-report",
+              "--resume", "--workers", "1")
+    assert tables(out) == tables(whole)
+
+
+def test_resume_with_another_configuration_is_refused(tmp_path: Path) -> None:
+    out = run(tmp_path, "run", small_config(tmp_path))
+    proc = moodcross("run", "--config", str(small_config(tmp_path)), "--out", str(out),
+                     "--resume", "--seed", "9", "--quiet", check=False)
+    assert proc.returncode == 2
+    assert "cannot resume with a different configuration" in proc.stderr
+    assert "seed: 5 -> 9" in proc.stderr
+
+
+def test_existing_run_directory_is_never_overwritten(tmp_path: Path) -> None:
+    config = small_config(tmp_path)
+    out = run(tmp_path, "run", config)
+    before = tables(out)
+    proc = moodcross("run", "--config", str(config), "--out", str(out), "--quiet",
+                     check=False)
+    assert proc.returncode == 2 and "use --resume" in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1 and tables(out) == before
+    run(tmp_path, "run", config, "--force")
+    assert tables(out) == before
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--participants", "0"], "'participants' must be >= 1 (got 0)"),
+        (["--driver", "mod"], "did you mean 'mood'"),
+        (["--driver-param", "cruise_sped=3"], "unknown parameter 'cruise_sped'"),
+        (["--net", "nowhere.toml"], "nowhere.toml: file not found"),
+        (["--config", "CONFIG"], "unknown key 'particpants'"),
+    ],
+)
+def test_config_errors_are_one_line(tmp_path: Path, args: list[str], message: str) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_text("particpants = 3\n")
+    args = [str(bad) if a == "CONFIG" else a for a in args]
+    proc = moodcross("run", "--out", str(tmp_path / "out"), "--quiet", *args, check=False)
+    assert proc.returncode == 2, proc.stderr
+    assert message in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr
+
+
+FLAKY = """
+from drivers.base import DriverCommand, DriverError
+
+
+class Flaky:
+    def __init__(self, fails):
+        self.fails, self.trials = fails, 0
+
+    def reset(self, *, mood, rng):
+        self.trials += 1
+        if self.fails and self.trials == 3:
+            raise DriverError("the flaky driver gave up")
+
+    def act(self, view):
+        return DriverCommand.forward(8.0)
+
+
+def make(params, rng):
+    \"\"\"Fails on its third trial if its participant's first draw is below `below`.\"\"\"
+    return Flaky(rng.random() < float(params.get("below", 0.0)))
+"""
+
+
+def test_a_failing_participant_keeps_the_others_and_names_the_resume(tmp_path: Path) -> None:
+    import numpy as np
+
+    from moodcross import seeds
+
+    (tmp_path / "flaky_driver.py").write_text(FLAKY)
+    draws = [np.random.default_rng(seeds.int_seed(5, p, "driver-traits")).random()
+             for p in (0, 1)]
+    failing = int(np.argmin(draws))
+    config = small_config(tmp_path, 2, extra=f'\n[driver]\nname = "flaky_driver:make"\n'
+                                            f'[driver.params]\nbelow = {sum(draws) / 2}\n')
+    out = tmp_path / "run"
+    proc = moodcross("run", "--config", str(config), "--out", str(out), "--quiet",
+                     "--no-report", check=False,
+                     env={**os.environ, "PYTHONPATH": str(tmp_path)})
+    assert proc.returncode == 2
+    assert f"participant {failing}, trial 3: the flaky driver gave up" in proc.stderr
+    assert f"--out {out} --resume" in proc.stderr and "Traceback" not in proc.stderr
+    assert (out / "parts" / f"p{1 - failing:03d}.done").exists()
+    assert not (out / "parts" / f"p{failing:03d}.done").exists()
+    assert (out / "parts" / f"p{failing:03d}.trials.csv").read_text().count("\n") == 2
+    assert not (out / "trials.csv").exists()
+    assert '"status": "failed"' in (out / "manifest.json").read_text()
+
+
+def test_ray_backend_gives_the_same_tables(tmp_path: Path) -> None:
+    pytest.importorskip("ray")
+    config = small_config(tmp_path)
+    process = run(tmp_path, "process", config, "--workers", "2")
+    ray_run = run(tmp_path, "ray", config, "--workers", "2", "--backend", "ray")
+    assert tables(process) == tables(ray_run)
