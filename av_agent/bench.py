@@ -57,7 +57,8 @@ def step_times(rounds: int, steps: int, seed: int = 0) -> tuple[float, float]:
     fast.set_targets(torch.from_numpy(batch.mc_targets))
     plain = PlainPair(pair.params, pair.config.learning_rate)
     plain.load(batch.obs, batch.actions, batch.mc_targets)
-    fast_us, plain_us = [], []
+    fast_us: list[float] = []
+    plain_us: list[float] = []
     for _ in range(rounds):
         for step, out, n in ((fast.step, fast_us, steps), (plain.step, plain_us, steps // 8)):
             start = time.perf_counter()

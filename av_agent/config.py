@@ -55,9 +55,10 @@ class AgentConfig:
 
     gamma: discount; the paper's 0.9.
     hidden: width of each of the two hidden ReLU layers; the paper's 32.
-    learning_rate: Adam step size. The paper names no optimiser; 1e-3 is Adam's own default
-        and, with the inputs scaled to ~[-1, 1], reaches the reward scale (-10 .. -125) within
-        the first trials without the oscillation 1e-2 shows (docs/agent.md).
+    learning_rate: Adam step size (other Adam settings: torch defaults). The paper names no
+        optimiser. 1e-3 is Adam's default; on a synthetic flag-dependent problem it tied with
+        5e-4 and was the faster of the two at crash-sized rewards, while 1e-4 learned too slowly
+        and 3e-3 .. 1e-2 overfit each 20-trial replay batch (docs/agent.md, "Learning rate").
     replay_trials: trials drawn, uniformly with replacement, for each training call; paper 20.
     iterations: gradient steps per training call (one call after every trial); paper 100.
     target: "mc" = the paper's Monte-Carlo target r_i = gamma^(T-i) * r_T;

@@ -24,8 +24,15 @@ from av_agent import checkpoint
 from av_agent.config import MODELS, N_ACTIONS, OBS_SIZE, AgentConfig, AgentError
 from av_agent.fast import StackedTrainer
 from av_agent.memory import Batch, TrialMemory
-from av_agent.network import (Params, forward, init_flat, model_index, state_dict,
-                              to_sequential, views)
+from av_agent.network import (
+    Params,
+    forward,
+    init_flat,
+    model_index,
+    state_dict,
+    to_sequential,
+    views,
+)
 from av_agent.targets import td_targets
 
 
@@ -50,6 +57,8 @@ class LearnerPair:
         self.target_flat = self.trainer.flat.clone()  # used by target="td" only
         self.target_params: Params = views(self.target_flat, config.hidden)
         self._scale = torch.tensor(config.obs_scale, dtype=torch.float32)
+        # For logging: each model's MSE at the last gradient step (unaware, aware), and the
+        # replay batch the last train() used.
         self.last_loss = torch.full((len(MODELS),), float("nan"))
         self.last_batch: Batch | None = None
 

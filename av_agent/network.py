@@ -98,10 +98,10 @@ def forward(p: Params, k: int, x: torch.Tensor) -> torch.Tensor:
 def to_sequential(p: Params, k: int) -> nn.Sequential:
     """Model ``k`` as a stand-alone ``nn.Sequential`` (8 inputs for the unaware model)."""
     n_in, hidden = (UNAWARE_INPUTS if k == 0 else OBS_SIZE), p.w2.shape[-1]
-    net = nn.Sequential(nn.Linear(n_in, hidden), nn.ReLU(), nn.Linear(hidden, hidden),
-                        nn.ReLU(), nn.Linear(hidden, N_ACTIONS))
+    linears = [nn.Linear(n_in, hidden), nn.Linear(hidden, hidden), nn.Linear(hidden, N_ACTIONS)]
+    net = nn.Sequential(linears[0], nn.ReLU(), linears[1], nn.ReLU(), linears[2])
     with torch.no_grad():
-        for layer, (w, b) in zip((net[0], net[2], net[4]), _layers(p, k)):
+        for layer, (w, b) in zip(linears, _layers(p, k), strict=True):
             layer.weight.copy_(w.T)
             layer.bias.copy_(b)
     return net
@@ -111,7 +111,7 @@ def state_dict(p: Params) -> dict[str, torch.Tensor]:
     """Both models in ``nn.Sequential`` naming, e.g. ``aware.0.weight`` (out, in); copies."""
     out = {}
     for k, model in enumerate(MODELS):
-        for layer, (w, b) in zip((0, 2, 4), _layers(p, k)):
+        for layer, (w, b) in zip((0, 2, 4), _layers(p, k), strict=True):
             out[f"{model}.{layer}.weight"] = w.T.clone()
             out[f"{model}.{layer}.bias"] = b.clone()
     return out

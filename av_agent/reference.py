@@ -37,7 +37,7 @@ class PlainPair:
 
     def step(self) -> None:
         """One gradient step of each network."""
-        for net, optim, x, y in zip(self.nets, self.optims, self._x, self._y):
+        for net, optim, x, y in zip(self.nets, self.optims, self._x, self._y, strict=True):
             q = net(x).gather(1, self._a).squeeze(1)
             loss = self._loss(q, y)
             optim.zero_grad()
@@ -47,5 +47,5 @@ class PlainPair:
     def state_dict(self) -> dict[str, torch.Tensor]:
         """Same keys as ``LearnerPair.state_dict()``."""
         return {f"{model}.{key}": value.detach().clone()
-                for model, net in zip(MODELS, self.nets)
+                for model, net in zip(MODELS, self.nets, strict=True)
                 for key, value in net.state_dict().items()}

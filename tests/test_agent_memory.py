@@ -69,7 +69,8 @@ def test_state_round_trip() -> None:
     memory, copy = filled(9), TrialMemory(SCALE, 0.9)
     copy.load_state(memory.state())
     assert len(copy) == 9 and copy.n_transitions == memory.n_transitions
-    for field_a, field_b in zip(memory.gather(np.arange(9)), copy.gather(np.arange(9))):
+    everything = np.arange(9)
+    for field_a, field_b in zip(memory.gather(everything), copy.gather(everything), strict=True):
         np.testing.assert_array_equal(field_a, field_b)
 
 
