@@ -86,7 +86,6 @@ _INT0 = _numeric(minimum=0, integer=True)
 _INT1 = _numeric(minimum=1, integer=True)
 _FLAG = _numeric(integer=True, allowed=(0.0, 1.0))
 _OPT_TIME = _numeric(optional=True, minimum=0.0)
-_OPT_SPEED = _numeric(optional=True, minimum=0.0)
 _REAL = _numeric()
 _OPT_REAL = _numeric(optional=True)
 
@@ -101,8 +100,8 @@ TRIAL_COLUMNS: dict[str, Parser] = {
     "human_time": _OPT_TIME,
     "crashed": _FLAG,
     "timed_out": _FLAG,
-    "av_mean_speed": _OPT_SPEED,
-    "human_mean_speed": _OPT_SPEED,
+    "av_mean_speed": _OPT_REAL,  # speeds are signed: a reversing human has a negative speed
+    "human_mean_speed": _OPT_REAL,
     "reward": _REAL,
     "n_decisions": _INT0,
 }
@@ -117,8 +116,8 @@ DECISION_COLUMNS: dict[str, Parser] = {
     "time": _numeric(minimum=0.0),
     "av_pos": _REAL,
     "human_pos": _REAL,
-    "av_speed": _numeric(minimum=0.0),
-    "human_speed": _numeric(minimum=0.0),
+    "av_speed": _REAL,
+    "human_speed": _REAL,
     "q_fast": _OPT_REAL,
     "q_slow": _OPT_REAL,
     "q_brake": _OPT_REAL,

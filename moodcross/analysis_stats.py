@@ -110,7 +110,9 @@ def welch(a: Any, b: Any) -> TestResult:
     }
     if a.var() == 0 and b.var() == 0:
         return not_testable(WELCH, COHEN_D, "no variance within either group", **detail)
-    res = stats.ttest_ind(a, b, equal_var=False)
+    with warnings.catch_warnings():  # scipy warns about a constant group; its variance is 0
+        warnings.simplefilter("ignore", RuntimeWarning)
+        res = stats.ttest_ind(a, b, equal_var=False)
     detail["df"] = _num(getattr(res, "df", None))
     return TestResult(
         WELCH, _num(res.statistic), _num(res.pvalue), _num(cohens_d(a, b)), COHEN_D, detail=detail

@@ -105,6 +105,12 @@ def test_empty_optional_value_is_allowed(run_dir):
     load_run(run_dir)
 
 
+def test_negative_speed_of_a_reversing_human_is_valid(run_dir):
+    _edit(run_dir / "decisions.csv", "human_speed", 0, "-1.5")
+    _edit(run_dir / "trials.csv", "human_mean_speed", 0, "-0.25")
+    assert load_run(run_dir).decisions["human_speed"].iloc[0] == -1.5
+
+
 def test_duplicate_trial(run_dir):
     path = run_dir / "trials.csv"
     table = pd.read_csv(path, dtype=str, keep_default_na=False)
