@@ -76,32 +76,46 @@ PAPER: dict[int, list[tuple[str, str]]] = {  # (where in the paper, verbatim wor
     ],
 }
 
+#: The order every rule applies (docs/report.md): data missing -> not testable here; claimed
+#: direction false -> not reproduced; a needed test not computable -> not testable here;
+#: otherwise the p-value thresholds decide.
+ORDER = (
+    "Every rule is applied in this order: (a) not testable here if a group the rule compares "
+    "is missing or too small; (b) not reproduced if the claimed direction does not hold in the "
+    "means or shares; (c) not testable here if the direction holds but a needed test cannot be "
+    "computed (e.g. no variance); (d) otherwise reproduced iff the p-value conditions hold."
+)
+
 RULES = {
     1: (
-        "reproduced iff mean completion time explore > unaware > aware and all six tests "
-        "(Welch t and Mann-Whitney U for each of the 3 phase pairs) have p < 0.001"
+        "data: each phase has >= 2 completed trials; direction: mean completion time explore > "
+        "unaware > aware; reproduced iff all six tests (Welch t and Mann-Whitney U for each of "
+        "the 3 phase pairs) have p < 0.001"
     ),
     2: (
-        "reproduced iff the OLS interaction estimate gain[sad] - gain[happy] > 0 "
-        "(gain = unaware mean - aware mean) with two-sided p < 0.05"
+        "data: unaware and aware completed trials under both moods; direction: gain[sad] - "
+        "gain[happy] > 0 (gain = unaware mean - aware mean); reproduced iff the OLS interaction "
+        "term has two-sided p < 0.05"
     ),
     3: (
-        "reproduced iff aware - unaware mean speed > 0 over both moods with Welch p < 0.05 and "
-        "Mann-Whitney p < 0.05, and the OLS interaction diff[sad] - diff[happy] > 0 with p < 0.05"
+        "data: unaware and aware completed trials under both moods; direction: aware - unaware "
+        "mean speed > 0 over both moods and diff[sad] - diff[happy] > 0 (diff = aware - "
+        "unaware); reproduced iff Welch p < 0.05 and Mann-Whitney p < 0.05 for the overall "
+        "speed difference and the OLS interaction term has p < 0.05"
     ),
     4: (
-        "reproduced iff, over all decisions of the two learned models, the aware share of SLOW is "
-        "lower and of FAST and BRAKE higher, each with a 2x2 chi-square (action vs other x model) "
-        "p < 0.05; not testable iff a model has no decisions"
+        "data: both learned models have decisions; direction: over all their decisions the aware "
+        "share of SLOW is lower and of FAST and BRAKE higher; reproduced iff each of the three "
+        "2x2 chi-square tests (that action vs other x model) has p < 0.05"
     ),
     5: (
-        f"reproduced iff for each learned model the BRAKE share at decision points start and "
-        f"mid is <= {EARLY_BRAKE_MAX:.0%}; not testable iff a model has no such decisions"
+        "data: both learned models have decisions at points start and mid; reproduced iff for "
+        f"each the BRAKE share there is <= {EARLY_BRAKE_MAX:.0%}"
     ),
     6: (
-        "reproduced iff the aware crash rate is not significantly higher than the unaware one: "
-        "one-sided Fisher exact test (H1: aware higher) p >= 0.05; not testable iff a model has "
-        "no trials"
+        "data: both learned models have trials; reproduced iff the aware crash rate is not "
+        "significantly higher than the unaware one: one-sided Fisher exact test (H1: aware "
+        "higher) p >= 0.05"
     ),
 }
 
@@ -138,100 +152,107 @@ def _pct(x: float | None) -> str:
     return "n/a" if x is None else f"{100 * x:.1f}%"
 
 
-def _verdict(testable: bool, passed: bool) -> str:
+def _decide(data: bool, direction: bool, testable: bool, significant: bool) -> str:
+    """The verdict in the documented order (see ORDER)."""
+    if not data:
+        return NOT_TESTABLE
+    if not direction:
+        return NOT_REPRODUCED
     if not testable:
         return NOT_TESTABLE
-    return REPRODUCED if passed else NOT_REPRODUCED
+    return REPRODUCED if significant else NOT_REPRODUCED
+
+
+def _p_below(test: dict[str, Any], alpha: float) -> bool:
+    return bool(test["testable"] and test["p_value"] is not None and test["p_value"] < alpha)
 
 
 def _claim1(s: dict[str, Any]) -> tuple[str, str]:
     tests = [t for pair in s["phase_tests"].values() for t in pair.values()]
-    means = {
-        p: s["completion_time"]["by_phase"][p]["mean"] for p in ("explore", "unaware", "aware")
-    }
-    testable = all(t["testable"] for t in tests)
-    ordered = testable and means["explore"] > means["unaware"] > means["aware"]
+    by_phase = s["completion_time"]["by_phase"]
+    means = {p: by_phase[p]["mean"] for p in ("explore", "unaware", "aware")}
+    data = all(by_phase[p]["n"] >= 2 for p in means)
+    direction = data and means["explore"] > means["unaware"] > means["aware"]
     largest = max((t["p_value"] for t in tests if t["p_value"] is not None), default=None)
-    passed = ordered and all(t["p_value"] < 0.001 for t in tests)
     text = (
         f"mean time explore {_num(means['explore'])} s, unaware {_num(means['unaware'])} s, "
         f"aware {_num(means['aware'])} s; largest of 6 p = {_p(largest)}"
     )
-    return _verdict(testable, passed), text
-
-
-def _interaction(inter: dict[str, Any], unit: str) -> tuple[bool, bool, str]:
-    ok = inter["testable"]
-    passed = ok and inter["estimate"] > 0 and inter["p_value"] < 0.05
-    return (
-        ok,
-        passed,
-        f"interaction {_num(inter['estimate'], '+.3f')} {unit}, p = {_p(inter['p_value'])}",
+    verdict = _decide(
+        data, direction, all(t["testable"] for t in tests), all(_p_below(t, 0.001) for t in tests)
     )
+    return verdict, text
 
 
 def _claim2(s: dict[str, Any]) -> tuple[str, str]:
     m = s["mood_tests"]
-    ok, passed, text = _interaction(m["interaction"], "s")
+    inter = m["interaction"]
+    gains = (m["happy"]["gain"], m["sad"]["gain"])
+    data = None not in gains
+    direction = data and gains[1] - gains[0] > 0
     text = (
-        f"gain (unaware - aware) happy {_num(m['happy']['gain'], '+.2f')} s, sad "
-        f"{_num(m['sad']['gain'], '+.2f')} s; {text}"
+        f"gain (unaware - aware) happy {_num(gains[0], '+.2f')} s, sad {_num(gains[1], '+.2f')} "
+        f"s; interaction {_num(inter['estimate'], '+.3f')} s, p = {_p(inter['p_value'])}"
     )
-    return _verdict(ok, passed), text
+    return _decide(data, direction, inter["testable"], _p_below(inter, 0.05)), text
 
 
 def _claim3(s: dict[str, Any]) -> tuple[str, str]:
     sp = s["speed"]
-    overall = sp["overall"]
+    overall, inter = sp["overall"], sp["interaction"]
     w, u = overall["welch_t"], overall["mann_whitney_u"]
-    ok_i, passed_i, text = _interaction(sp["interaction"], "m/s")
-    ok = ok_i and w["testable"] and u["testable"]
-    faster = ok and overall["difference"] > 0 and w["p_value"] < 0.05 and u["p_value"] < 0.05
+    diffs = (sp["happy"]["difference"], sp["sad"]["difference"])
+    data = None not in diffs and overall["difference"] is not None
+    direction = data and overall["difference"] > 0 and diffs[1] - diffs[0] > 0
     text = (
         f"aware - unaware speed {_num(overall['difference'], '+.3f')} m/s (Welch p = "
-        f"{_p(w['p_value'])}, MWU p = {_p(u['p_value'])}); happy "
-        f"{_num(sp['happy']['difference'], '+.3f')}, "
-        f"sad {_num(sp['sad']['difference'], '+.3f')} m/s; {text}"
+        f"{_p(w['p_value'])}, MWU p = {_p(u['p_value'])}); happy {_num(diffs[0], '+.3f')}, "
+        f"sad {_num(diffs[1], '+.3f')} m/s; interaction {_num(inter['estimate'], '+.3f')} m/s, "
+        f"p = {_p(inter['p_value'])}"
     )
-    return _verdict(ok, faster and passed_i), text
+    testable = w["testable"] and u["testable"] and inter["testable"]
+    significant = _p_below(w, 0.05) and _p_below(u, 0.05) and _p_below(inter, 0.05)
+    return _decide(data, direction, testable, significant), text
 
 
 def _claim4(s: dict[str, Any]) -> tuple[str, str]:
     a = s["actions"]
-    ok = all(sum(a["pooled_counts"][m].values()) > 0 for m in ("unaware", "aware"))
+    data = all(sum(a["pooled_counts"][m].values()) > 0 for m in ("unaware", "aware"))
     want = {"SLOW": -1, "FAST": +1, "BRAKE": +1}
-    parts, passed = [], ok
-    for action, sign in want.items():
-        res = a["per_action"][action]
-        diff = res["share_difference"]
-        good = diff is not None and sign * diff > 0 and res["testable"] and res["p_value"] < 0.05
-        passed = passed and good
-        pp = _num(None if diff is None else 100 * diff, "+.1f")
-        parts.append(f"{action} {pp} pp (p = {_p(res['p_value'])})")
-    return _verdict(ok, passed), "aware - unaware share: " + ", ".join(parts)
+    tests = [a["per_action"][action] for action in want]
+    diffs = [t["share_difference"] for t in tests]
+    direction = data and all(
+        d is not None and sign * d > 0 for d, sign in zip(diffs, want.values(), strict=True)
+    )
+    parts = [
+        f"{action} {_num(None if d is None else 100 * d, '+.1f')} pp (p = {_p(t['p_value'])})"
+        for action, d, t in zip(want, diffs, tests, strict=True)
+    ]
+    verdict = _decide(
+        data, direction, all(t["testable"] for t in tests), all(_p_below(t, 0.05) for t in tests)
+    )
+    return verdict, "aware - unaware share: " + ", ".join(parts)
 
 
 def _claim5(s: dict[str, Any]) -> tuple[str, str]:
     e = s["early_brake"]
-    ok = all(e[m]["n"] > 0 for m in ("unaware", "aware"))
-    passed = ok and all(e[m]["rate"] <= EARLY_BRAKE_MAX for m in ("unaware", "aware"))
-    text = "; ".join(
-        f"{m} {e[m]['k']}/{e[m]['n']} BRAKE ({_pct(e[m]['rate'])})" for m in ("unaware", "aware")
-    )
-    return _verdict(ok, passed), "at start/mid: " + text
+    models = ("unaware", "aware")
+    data = all(e[m]["n"] > 0 for m in models)
+    passed = data and all(e[m]["rate"] <= EARLY_BRAKE_MAX for m in models)
+    text = "; ".join(f"{m} {e[m]['k']}/{e[m]['n']} BRAKE ({_pct(e[m]['rate'])})" for m in models)
+    return _decide(data, True, True, passed), "at start/mid: " + text
 
 
 def _claim6(s: dict[str, Any]) -> tuple[str, str]:
     c = s["crashes"]
     one = c["aware_higher_one_sided"]
-    ok = one["testable"]
-    passed = ok and one["p_value"] >= 0.05
     rate = {p: _pct(c["by_phase"][p]["rate"]) for p in ("unaware", "aware")}
     text = (
         f"crash rate unaware {rate['unaware']}, aware {rate['aware']}; one-sided Fisher "
         f"p = {_p(one['p_value'])} (two-sided p = {_p(c['aware_vs_unaware']['p_value'])})"
     )
-    return _verdict(ok, passed), text
+    data = one["testable"]  # Fisher is computable whenever both models have trials
+    return _decide(data, True, True, data and one["p_value"] >= 0.05), text
 
 
 def claims(stats: dict[str, Any]) -> list[dict[str, Any]]:

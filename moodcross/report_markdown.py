@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from moodcross.analysis_claims import ORDER
 from moodcross.report_style import FIGURE_FILES, LABELS
 
 PHASES, MOODS, MODELS, ACTIONS = (
@@ -75,7 +76,9 @@ def _claims(s: dict[str, Any]) -> str:
     rules = "\n".join(f"{c['id']}. {c['rule']}" for c in s["claims"])
     return (
         table(["#", "claim", "paper's statement", "this run's figure", "verdict"], rows)
-        + "\n\nVerdict rules (fixed in advance; they read only the test results):\n\n"
+        + "\n\nVerdict rules (fixed in advance; they read only the statistics). "
+        + ORDER
+        + "\n\n"
         + rules
     )
 

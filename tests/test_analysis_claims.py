@@ -14,6 +14,7 @@ from moodcross.analysis import analyse
 from moodcross.analysis_claims import (
     NOT_REPRODUCED,
     NOT_TESTABLE,
+    ORDER,
     PAPER,
     REPRODUCED,
     RULES,
@@ -91,15 +92,45 @@ def test_claim1_needs_every_p_below_0001(planted):
     assert verdicts(s)[1] == NOT_REPRODUCED
 
 
-def test_claim2_and_3_need_positive_significant_interaction(planted):
+def test_claim2_and_3_need_direction_and_significant_interaction(planted):
     s = copy.deepcopy(planted)
-    s["mood_tests"]["interaction"]["estimate"] = -1.0
+    s["mood_tests"]["happy"]["gain"] = s["mood_tests"]["sad"]["gain"] + 0.1  # direction false
     s["speed"]["interaction"]["p_value"] = 0.05
     v = verdicts(s)
     assert v[2] == NOT_REPRODUCED and v[3] == NOT_REPRODUCED
     s["speed"]["interaction"]["p_value"] = 0.049
+    assert verdicts(s)[3] == REPRODUCED
     s["speed"]["overall"]["mann_whitney_u"]["p_value"] = 0.2
     assert verdicts(s)[3] == NOT_REPRODUCED
+    s = copy.deepcopy(planted)
+    s["mood_tests"]["interaction"]["p_value"] = 0.051
+    assert verdicts(s)[2] == NOT_REPRODUCED
+
+
+def _constant_exploitation(run_dir: Path, unaware: str, aware: str) -> dict:
+    path = run_dir / "trials.csv"
+    trials = pd.read_csv(path, dtype=str, keep_default_na=False)
+    trials["crashed"], trials["timed_out"] = "0", "0"
+    trials.loc[trials["phase"] == "unaware", "av_time"] = unaware
+    trials.loc[trials["phase"] == "aware", "av_time"] = aware
+    trials.loc[trials["phase"] == "explore", "av_time"] = "30.0"
+    trials.to_csv(path, index=False)
+    return analyse(load_run(run_dir))
+
+
+def test_equal_constant_models_do_not_reproduce_claim1(tmp_path):
+    """A deterministic policy can give every trial the same time: equal means are a failed
+    claim, not an untestable one."""
+    stats = _constant_exploitation(write_synthetic_run(tmp_path / "c", participants=2, seed=1),
+                                   "13.5", "13.5")
+    assert not stats["phase_tests"]["unaware_vs_aware"]["welch_t"]["testable"]
+    assert verdicts(stats)[1] == NOT_REPRODUCED
+
+
+def test_constant_but_ordered_models_are_not_testable(tmp_path):
+    stats = _constant_exploitation(write_synthetic_run(tmp_path / "c", participants=2, seed=1),
+                                   "13.5", "13.0")
+    assert verdicts(stats)[1] == NOT_TESTABLE
 
 
 def test_claim4_needs_every_direction(planted):
@@ -127,7 +158,7 @@ def test_claim6_one_sided_fisher_at_005(planted, p, verdict):
 def test_rules_are_documented():
     doc = Path(__file__).resolve().parents[1] / "docs" / "report.md"
     text = " ".join(doc.read_text().split())
-    for rule in RULES.values():
+    for rule in (*RULES.values(), ORDER):
         assert rule in text
 
 
