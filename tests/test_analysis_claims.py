@@ -121,15 +121,17 @@ def _constant_exploitation(run_dir: Path, unaware: str, aware: str) -> dict:
 def test_equal_constant_models_do_not_reproduce_claim1(tmp_path):
     """A deterministic policy can give every trial the same time: equal means are a failed
     claim, not an untestable one."""
-    stats = _constant_exploitation(write_synthetic_run(tmp_path / "c", participants=2, seed=1),
-                                   "13.5", "13.5")
+    stats = _constant_exploitation(
+        write_synthetic_run(tmp_path / "c", participants=2, seed=1), "13.5", "13.5"
+    )
     assert not stats["phase_tests"]["unaware_vs_aware"]["welch_t"]["testable"]
     assert verdicts(stats)[1] == NOT_REPRODUCED
 
 
 def test_constant_but_ordered_models_are_not_testable(tmp_path):
-    stats = _constant_exploitation(write_synthetic_run(tmp_path / "c", participants=2, seed=1),
-                                   "13.5", "13.0")
+    stats = _constant_exploitation(
+        write_synthetic_run(tmp_path / "c", participants=2, seed=1), "13.5", "13.0"
+    )
     assert verdicts(stats)[1] == NOT_TESTABLE
 
 
