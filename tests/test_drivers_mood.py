@@ -1,0 +1,206 @@
+"""The mood driver: traits, the music's shift, and its behaviour at the crossing."""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+import pytest
+
+from drivers.base import BRAKE, CommandKind, DriverView, Mood
+from drivers.mood import MoodDriver, make_mood_driver
+from drivers.testing import Crossing, ScriptedAV, run_trial
+from drivers.traits import MoodParams, Traits, draw_traits, shift
+
+P = MoodParams()
+
+
+def person(**changes) -> MoodDriver:
+    """A mid-population participant (fully sensitive unless told otherwise)."""
+    base = Traits(cruise_speed=12.5, accel=2.3, accepted_gap=2.0, hesitation=1.2,
+                  reaction_delay=0.7, sensitivity=1.0)
+    return MoodDriver(dataclasses.replace(base, **changes), P)
+
+
+def view(t=0.0, x=-100.0, v=0.0, xo=-100.0, vo=0.0, crossed=False) -> DriverView:
+    return DriverView(t, 0.1, x, v, xo, vo, 160.0, x + 100.0, -7.0, 6.1, crossed, False)
+
+
+def test_same_seed_same_traits_and_different_seed_different_traits():
+    a = make_mood_driver({}, np.random.default_rng(7)).traits
+    b = make_mood_driver({}, np.random.default_rng(7)).traits
+    c = make_mood_driver({}, np.random.default_rng(8)).traits
+    assert a == b
+    assert a != c
+
+
+def test_population_varies_and_stays_in_physical_ranges():
+    ts = [draw_traits(P, np.random.default_rng(s)) for s in range(300)]
+    cruise = np.array([t.cruise_speed for t in ts])
+    sens = np.array([t.sensitivity for t in ts])
+    assert 11.5 < cruise.mean() < 13.5 and cruise.std() > 0.6
+    assert cruise.min() > 0 and cruise.max() <= 16
+    assert all(t.accel > 0 and t.accepted_gap > 0 and t.hesitation > 0 for t in ts)
+    assert all(0 <= s <= 1 for s in sens)
+    assert (sens < 0.35).mean() > 0.03, "some people should be barely affected by music"
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_sad_cruises_slower_waits_for_larger_gaps_and_hesitates_longer(seed):
+    traits = draw_traits(P, np.random.default_rng(seed))
+    z = tuple(np.random.default_rng(100 + seed).standard_normal(3))
+    happy, sad = shift(traits, P, Mood.HAPPY, z=z), shift(traits, P, Mood.SAD, z=z)
+    assert sad.cruise_speed < happy.cruise_speed
+    assert sad.accepted_gap > happy.accepted_gap
+    assert sad.hesitation > happy.hesitation
+
+
+def test_default_mood_effect_size_for_a_fully_sensitive_person():
+    t = person().traits
+    happy, sad = shift(t, P, Mood.HAPPY), shift(t, P, Mood.SAD)
+    assert 0.25 <= 1 - sad.cruise_speed / happy.cruise_speed <= 0.35
+    assert sad.accepted_gap / happy.accepted_gap >= 3
+    assert sad.hesitation / happy.hesitation >= 2.5
+
+
+def test_an_insensitive_person_is_not_moved_by_music():
+    t = person(sensitivity=0.0).traits
+    assert shift(t, P, Mood.HAPPY) == shift(t, P, Mood.SAD)
+
+
+def test_trials_vary_but_mood_does_not_change_the_random_stream():
+    d = person()
+    d.reset(mood=Mood.SAD, rng=np.random.default_rng(1))
+    first = d.trial
+    d.reset(mood=Mood.SAD, rng=np.random.default_rng(2))
+    assert d.trial != first, "the driver must not be deterministic given the mood"
+    states = []
+    for mood in Mood:
+        rng = np.random.default_rng(5)
+        d.reset(mood=mood, rng=rng)
+        states.append(rng.bit_generator.state)
+    assert states[0] == states[1]
+    with pytest.raises(Exception, match="unknown mood 'angry'"):
+        d.reset(mood="angry", rng=np.random.default_rng(0))
+
+
+def test_accelerates_towards_its_cruise_speed_at_its_own_rate():
+    d = person(accel=2.0)
+    d.reset(mood=Mood.HAPPY, rng=np.random.default_rng(0))
+    cmd = d.act(view(v=0.0))
+    assert cmd.kind is CommandKind.FORWARD and cmd.speed == pytest.approx(0.2)
+    cmd = d.act(view(t=3.0, x=-90.0, v=d.trial.cruise_speed, xo=-100.0))
+    assert cmd.speed == pytest.approx(d.trial.cruise_speed)
+
+
+def test_yields_to_a_fast_approaching_av_and_goes_behind_it():
+    # AV 35 m out at 14 m/s (2.4 s away); the human, 40 m out at 10 m/s, needs ~3.7 s to clear
+    c = Crossing(human_start=-40.0, human_speed0=10.0, av_start=-35.0, av_speed0=14.0)
+    for mood in Mood:
+        d = person()
+        out = run_trial(d, mood, np.random.default_rng(0), ScriptedAV("K"), c, record=True)
+        assert not out.crashed and not out.human_first
+        when_av_clear = next(r for r in out.trace if r[3] >= c.clear)
+        assert when_av_clear[1] <= c.stopline, "stopped before its stop line"
+        assert min(r[2] for r in out.trace) < 5.0
+        assert out.human_time is not None, "and then finished its route"
+
+
+def test_goes_when_the_av_brakes_for_it_but_not_when_it_keeps_coming():
+    c = Crossing(human_start=-40.0, human_speed0=10.0, av_start=-40.0, av_speed0=14.0)
+    d = person()
+    braking = run_trial(d, Mood.HAPPY, np.random.default_rng(0), ScriptedAV("K", decel_at=-40.0),
+                        c, record=True)
+    assert braking.human_first and not braking.crashed
+    assert min(r[2] for r in braking.trace) > 8.0, "it did not have to stop"
+    coming = run_trial(d, Mood.HAPPY, np.random.default_rng(0), ScriptedAV("K"), c)
+    assert not coming.human_first and not coming.crashed
+
+
+def test_goes_when_the_av_is_stopped_after_a_hesitation_that_music_lengthens():
+    starts = {}
+    for mood in Mood:
+        d = person(reaction_delay=0.5, hesitation=2.0)
+        d.reset(mood=mood, rng=np.random.default_rng(0))
+        # waiting at the stop line; the AV stands still 15 m from the conflict point from t=1
+        t, moved = 0.0, None
+        while t < 20 and moved is None:
+            xo, vo = (-30.0, 10.0) if t < 1.0 else (-15.0, 0.0)
+            cmd = d.act(view(t=t, x=-8.0, v=0.0, xo=xo, vo=vo))
+            if cmd.kind is CommandKind.FORWARD and cmd.speed > 0:
+                moved = t
+            t = round(t + 0.1, 9)
+        starts[mood] = moved
+    happy_hes, sad_hes = 2.0 * (1 - P.mood_hesitation_effect), 2.0 * (1 + P.mood_hesitation_effect)
+    assert starts[Mood.HAPPY] is not None and starts[Mood.SAD] is not None
+    assert starts[Mood.HAPPY] >= 1.0 + 0.5 + 0.8 * happy_hes
+    assert starts[Mood.SAD] >= 1.0 + 0.5 + 0.8 * sad_hes
+    assert starts[Mood.SAD] > starts[Mood.HAPPY] + 1.0
+
+
+def test_holds_a_changed_decision_for_its_reaction_delay():
+    d = person(reaction_delay=0.8)
+    d.reset(mood=Mood.HAPPY, rng=np.random.default_rng(0))
+    assert d.act(view(t=0.0, x=-8.0, v=0.0, xo=-30.0, vo=12.0)) is BRAKE
+    kinds = [d.act(view(t=0.1 * k, x=-8.0, v=0.0, xo=-10.0, vo=0.0)).kind for k in range(1, 30)]
+    first_go = kinds.index(CommandKind.FORWARD)
+    assert first_go + 1 >= 8, "it reacted before its reaction delay"
+
+
+def test_backs_up_when_stopped_in_the_avs_path_while_it_comes():
+    d = person(reaction_delay=0.5)
+    d.reset(mood=Mood.SAD, rng=np.random.default_rng(0))
+    x, t, reversed_for, v = -5.0, 0.0, 0.0, 0.0  # stopped 2 m past its stop line (-7 m)
+    cmds = []
+    while t < 9.0:
+        xo = -40.0 + 8.0 * t  # the AV comes at 8 m/s
+        cmd = d.act(view(t=t, x=x, v=v, xo=xo, vo=8.0, crossed=xo >= 6.1))
+        cmds.append(cmd.kind)
+        v = 0.0
+        if cmd.kind is CommandKind.REVERSE:
+            assert 0 < cmd.speed <= 2.0
+            x -= cmd.speed * 0.1
+            v = -cmd.speed
+            reversed_for += cmd.speed * 0.1
+        t = round(t + 0.1, 9)
+    assert CommandKind.REVERSE in cmds
+    assert cmds[:5] == [CommandKind.BRAKE] * 5, "not before noticing (reaction delay)"
+    assert -7.0 - 0.11 <= x <= -7.0 + 1e-9 and reversed_for <= P.backup_distance + 0.11
+    last_reverse = len(cmds) - 1 - cmds[::-1].index(CommandKind.REVERSE)
+    assert CommandKind.BRAKE in cmds[last_reverse:], "then it waits for the AV"
+    assert cmds[-1] is CommandKind.FORWARD, "and goes once the AV has crossed"
+
+
+def test_no_deadlock_it_goes_after_waiting_long_enough():
+    # an AV that hovers 10 m out "moving" at 5 m/s for ever would keep a cautious driver waiting
+    d = person(sensitivity=1.0)
+    d.reset(mood=Mood.SAD, rng=np.random.default_rng(0))
+    t, went = 0.0, None
+    while t < 60 and went is None:
+        cmd = d.act(view(t=t, x=-8.0, v=0.0, xo=-10.0, vo=5.0))
+        if cmd.kind is CommandKind.FORWARD:
+            went = t
+        t = round(t + 0.1, 9)
+    assert went is not None and P.max_wait <= went <= P.max_wait + 3.0
+
+
+def test_free_road_completes_the_route_and_sad_is_slower():
+    c = Crossing(av_start=-400.0)  # the AV is far away: nothing to yield to
+    d = person()
+    times = {m: run_trial(d, m, np.random.default_rng(3), ScriptedAV("B"), c).human_time
+             for m in Mood}
+    assert times[Mood.SAD] > times[Mood.HAPPY] + 1.5
+
+
+def test_act_is_cheap():
+    d = make_mood_driver({}, np.random.default_rng(0))
+    d.reset(mood=Mood.SAD, rng=np.random.default_rng(0))
+    views = [view(t=0.1 * k, x=-60.0 + 0.1 * k, v=9.0, xo=-70.0 + 0.14 * k, vo=14.0)
+             for k in range(2000)]
+    start = time.perf_counter()
+    for _ in range(5):
+        for v in views:
+            d.act(v)
+    per_call = (time.perf_counter() - start) / 10000
+    assert per_call < 30e-6, f"act takes {per_call * 1e6:.1f} us"
