@@ -163,7 +163,9 @@ class MoodParams:
     backup_speed: float = param(
         1.0, unit="m/s", low=0.1, high=5, doc="reversing speed when stopped in the AV's path"
     )
-    backup_distance: float = param(3.0, unit="m", low=0, high=20, doc="longest back-up, m")
+    backup_distance: float = param(
+        3.0, unit="m", low=0, high=20, doc="longest back-up in one trial"
+    )
     max_wait: float = param(
         10.0,
         unit="s",

@@ -25,8 +25,12 @@ def outcomes(plan: str, participants: int = PARTICIPANTS, trials: int = TRIALS):
     for p in range(participants):
         driver = make_mood_driver({}, np.random.default_rng([2024, p]))
         for m in Mood:
-            out[m].append([run_trial(driver, m, np.random.default_rng([2024, p, k]),
-                                     ScriptedAV(plan)) for k in range(trials)])
+            out[m].append(
+                [
+                    run_trial(driver, m, np.random.default_rng([2024, p, k]), ScriptedAV(plan))
+                    for k in range(trials)
+                ]
+            )
     return out
 
 
@@ -40,15 +44,16 @@ def first_rate(runs) -> float:
 
 def av_reward(runs) -> float:
     """The paper's episode reward, -t - 100 * crashed, averaged."""
-    return float(np.mean([-(o.av_time or 60.0) - 100.0 * o.crashed
-                          for person in runs for o in person]))
+    return float(
+        np.mean([-(o.av_time or 60.0) - 100.0 * o.crashed for person in runs for o in person])
+    )
 
 
 @pytest.mark.parametrize("plan", ["SSF", "FSF", "FFF"])
 def test_sad_participants_take_longer_than_happy_ones(plan):
     out = outcomes(plan)
     slower = 0
-    for happy, sad in zip(out[Mood.HAPPY], out[Mood.SAD]):
+    for happy, sad in zip(out[Mood.HAPPY], out[Mood.SAD], strict=True):
         th = [o.human_time for o in happy if not o.crashed]
         ts = [o.human_time for o in sad if not o.crashed]
         assert ts, "every participant finishes under sad music"

@@ -18,8 +18,14 @@ P = MoodParams()
 
 def person(**changes) -> MoodDriver:
     """A mid-population participant (fully sensitive unless told otherwise)."""
-    base = Traits(cruise_speed=12.5, accel=2.3, accepted_gap=2.0, hesitation=1.2,
-                  reaction_delay=0.7, sensitivity=1.0)
+    base = Traits(
+        cruise_speed=12.5,
+        accel=2.3,
+        accepted_gap=2.0,
+        hesitation=1.2,
+        reaction_delay=0.7,
+        sensitivity=1.0,
+    )
     return MoodDriver(dataclasses.replace(base, **changes), P)
 
 
@@ -110,8 +116,9 @@ def test_yields_to_a_fast_approaching_av_and_goes_behind_it():
 def test_goes_when_the_av_brakes_for_it_but_not_when_it_keeps_coming():
     c = Crossing(human_start=-40.0, human_speed0=10.0, av_start=-40.0, av_speed0=14.0)
     d = person()
-    braking = run_trial(d, Mood.HAPPY, np.random.default_rng(0), ScriptedAV("K", decel_at=-40.0),
-                        c, record=True)
+    braking = run_trial(
+        d, Mood.HAPPY, np.random.default_rng(0), ScriptedAV("K", decel_at=-40.0), c, record=True
+    )
     assert braking.human_first and not braking.crashed
     assert min(r[2] for r in braking.trace) > 8.0, "it did not have to stop"
     coming = run_trial(d, Mood.HAPPY, np.random.default_rng(0), ScriptedAV("K"), c)
@@ -148,10 +155,12 @@ def test_holds_a_changed_decision_for_its_reaction_delay():
     assert first_go + 1 >= 8, "it reacted before its reaction delay"
 
 
-def test_backs_up_when_stopped_in_the_avs_path_while_it_comes():
+@pytest.mark.parametrize(("start", "end"), [(-5.0, -7.0), (-2.0, -5.0)])
+def test_backs_up_when_stopped_in_the_avs_path_while_it_comes(start, end):
+    # stopped past its stop line (-7 m): back to the line, but at most backup_distance (3 m)
     d = person(reaction_delay=0.5)
     d.reset(mood=Mood.SAD, rng=np.random.default_rng(0))
-    x, t, reversed_for, v = -5.0, 0.0, 0.0, 0.0  # stopped 2 m past its stop line (-7 m)
+    x, t, reversed_for, v = start, 0.0, 0.0, 0.0
     cmds = []
     while t < 9.0:
         xo = -40.0 + 8.0 * t  # the AV comes at 8 m/s
@@ -166,7 +175,7 @@ def test_backs_up_when_stopped_in_the_avs_path_while_it_comes():
         t = round(t + 0.1, 9)
     assert CommandKind.REVERSE in cmds
     assert cmds[:5] == [CommandKind.BRAKE] * 5, "not before noticing (reaction delay)"
-    assert -7.0 - 0.11 <= x <= -7.0 + 1e-9 and reversed_for <= P.backup_distance + 0.11
+    assert x == pytest.approx(end, abs=0.11) and reversed_for <= P.backup_distance + 0.11
     last_reverse = len(cmds) - 1 - cmds[::-1].index(CommandKind.REVERSE)
     assert CommandKind.BRAKE in cmds[last_reverse:], "then it waits for the AV"
     assert cmds[-1] is CommandKind.FORWARD, "and goes once the AV has crossed"
@@ -188,16 +197,18 @@ def test_no_deadlock_it_goes_after_waiting_long_enough():
 def test_free_road_completes_the_route_and_sad_is_slower():
     c = Crossing(av_start=-400.0)  # the AV is far away: nothing to yield to
     d = person()
-    times = {m: run_trial(d, m, np.random.default_rng(3), ScriptedAV("B"), c).human_time
-             for m in Mood}
+    times = {
+        m: run_trial(d, m, np.random.default_rng(3), ScriptedAV("B"), c).human_time for m in Mood
+    }
     assert times[Mood.SAD] > times[Mood.HAPPY] + 1.5
 
 
 def test_act_is_cheap():
     d = make_mood_driver({}, np.random.default_rng(0))
     d.reset(mood=Mood.SAD, rng=np.random.default_rng(0))
-    views = [view(t=0.1 * k, x=-60.0 + 0.1 * k, v=9.0, xo=-70.0 + 0.14 * k, vo=14.0)
-             for k in range(2000)]
+    views = [
+        view(t=0.1 * k, x=-60.0 + 0.1 * k, v=9.0, xo=-70.0 + 0.14 * k, vo=14.0) for k in range(2000)
+    ]
     start = time.perf_counter()
     for _ in range(5):
         for v in views:

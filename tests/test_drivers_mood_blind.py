@@ -32,8 +32,9 @@ def test_identical_commands_under_both_moods():
 def test_the_mood_driver_does_differ_under_the_same_conditions():
     # guards the test above: with the effect on, the same runs differ
     d = make_mood_driver({"sensitivity_mean": 0.9}, np.random.default_rng(0))
-    runs = [run_trial(d, m, np.random.default_rng([0, 1]), ScriptedAV("SSS"), record=True)
-            for m in Mood]
+    runs = [
+        run_trial(d, m, np.random.default_rng([0, 1]), ScriptedAV("SSS"), record=True) for m in Mood
+    ]
     assert runs[0].trace != runs[1].trace
 
 

@@ -138,7 +138,9 @@ def test_broken_entry_point_names_the_plugin_and_does_not_hide_the_others(monkey
 
 def test_entry_point_to_a_non_callable_is_refused(monkeypatch):
     _fake_entry_points(monkeypatch, [("constant", "drivers.registry:GROUP")])
-    with pytest.raises(DriverError, match=r"driver constant \(drivers.registry:GROUP\).*not callable"):
+    with pytest.raises(
+        DriverError, match=r"driver constant \(drivers.registry:GROUP\).*not callable"
+    ):
         registry.load_driver("constant")
 
 
