@@ -1,6 +1,9 @@
 """Benchmark: full trials through the World versus the same trial as a bare libsumo loop.
 
-Both run the same SUMO options, the same two cars with the same fixed commands (AV FAST, the
+The bare loop resets the way the world does (loadState of an empty saved state), so
+`overhead` measures the world's own bookkeeping; a bare loop reset by load() is shown too.
+
+All three run the same SUMO options, the same two cars with the same fixed commands (AV FAST, the
 human forward at 12 m/s after 2 s, so no crash) and read the same values every step (lane,
 lane position and speed of each car, arrivals, collisions). Runs are interleaved so that
 machine noise hits both alike.
@@ -37,9 +40,13 @@ def world_trial(world: World, seed: int) -> int:
     return steps
 
 
-def bare_trial(args: list[str], spec: NetworkSpec, seed: int) -> int:
+def bare_trial(args: list[str], spec: NetworkSpec, seed: int, state: str | None) -> int:
+    """The trial in plain libsumo calls; reset by loadState of `state`, else by load()."""
     vehicle, simulation = libsumo.vehicle, libsumo.simulation
-    libsumo.load([*args, "--seed", str(seed)])
+    if state is not None:
+        simulation.loadState(state)
+    else:
+        libsumo.load([*args, "--seed", str(seed)])
     for vid, route, length in ((AV, "av_route", spec.av.length),
                                (HUMAN, "human_route", spec.human.length)):
         vehicle.add(vid, route, typeID=f"{vid}_type", depart="0", departLane="0",
@@ -73,22 +80,28 @@ def main() -> None:
     spec = load_network()
     world = World(spec)
     args = world.sumo_args  # the very options the world runs SUMO with
-    world_times, bare_times = [], []
-    world_steps = bare_steps = 0
+    state = world._pristine  # the same empty state the world resets from
+    times: dict[str, list[float]] = {"world": [], "bare": [], "bare_load": []}
+    steps = set()
     for k in range(opts.trials):
         t0 = time.perf_counter()
-        world_steps = world_trial(world, k)
+        steps.add(world_trial(world, k))
         t1 = time.perf_counter()
-        bare_steps = bare_trial(args, spec, k)
+        steps.add(bare_trial(args, spec, k, state))
         t2 = time.perf_counter()
-        world_times.append(t1 - t0)
-        bare_times.append(t2 - t1)
+        steps.add(bare_trial(args, spec, k, None))
+        t3 = time.perf_counter()
+        times["world"].append(t1 - t0)
+        times["bare"].append(t2 - t1)
+        times["bare_load"].append(t3 - t2)
     world.close()
-    assert world_steps == bare_steps, (world_steps, bare_steps)
-    w, b = statistics.median(world_times), statistics.median(bare_times)
-    print(f"steps per trial      {world_steps}")
+    assert len(steps) == 1, steps  # all three ran the same trial
+    w, b, bl = (statistics.median(times[k]) for k in ("world", "bare", "bare_load"))
+    print(f"steps per trial      {steps.pop()}")
     print(f"world                {w * 1e3:.2f} ms/trial  ({1 / w:.0f} trials/s)")
-    print(f"bare libsumo loop    {b * 1e3:.2f} ms/trial  ({1 / b:.0f} trials/s)")
+    print(f"bare libsumo loop    {b * 1e3:.2f} ms/trial  ({1 / b:.0f} trials/s), same reset "
+          "(loadState of an empty state)")
+    print(f"bare, load() reset   {bl * 1e3:.2f} ms/trial  ({1 / bl:.0f} trials/s), for reference")
     print(f"overhead             {w / b:.3f}x  (goal <= 1.5)")
     print(json.dumps({"world_trials_per_s": round(1 / w, 1), "bare_trials_per_s": round(1 / b, 1),
                       "overhead": round(w / b, 3)}))

@@ -208,6 +208,27 @@ def test_same_seed_same_trajectory_bit_for_bit(crossing, make_world) -> None:
     assert a == b
 
 
+def test_fast_reset_equals_a_seeded_reload_and_the_seed_is_unused(crossing, make_world) -> None:
+    world = make_world(crossing)
+    a = run_trial(world, human_speed=11.0, delay=0.5, seed=1)  # reset by loadState
+    b = run_trial(world, human_speed=11.0, delay=0.5, seed=2)
+    world._pristine = None  # force the reset by load() with --seed
+    c = run_trial(world, human_speed=11.0, delay=0.5, seed=3)
+    d = run_trial(world, human_speed=11.0, delay=0.5, seed=4)
+    assert a == b == c == d
+
+
+def test_a_reset_in_mid_trial_starts_a_clean_trial(crossing, make_world) -> None:
+    world = make_world(crossing)
+    whole = run_trial(world, human_speed=11.0, delay=0.5)
+    snap = world.reset(1)
+    world.set_av_target(FAST)
+    for _ in range(30):
+        snap = world.step(DriverCommand.forward(5.0))
+    assert snap.av_speed > 5.0
+    assert run_trial(world, human_speed=11.0, delay=0.5) == whole
+
+
 def test_a_second_world_in_one_process_raises(crossing, make_world) -> None:
     make_world(crossing)
     with pytest.raises(NetworkError, match="already open in this process"):
