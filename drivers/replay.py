@@ -7,8 +7,9 @@ columns are ignored; blank lines and lines starting with `#` are skipped.
 
 With positions, each step commands the speed that takes the car from where it actually is
 to the next recorded position, so the replay corrects itself when SUMO's accel/decel limits
-hold it back. With speeds, each step commands the recorded speed. After the last row the
-driver holds the last speed, or brakes if it was 0.
+hold it back. Positions are relative: the car's `route_position` at the trial's first step
+stands for the first row's position. With speeds, each step commands the recorded speed.
+After the last row the driver holds the last speed, or brakes if it was 0.
 """
 
 from __future__ import annotations
@@ -120,7 +121,7 @@ def read_recording(path: Path) -> Recording:
 class ReplayDriver:
     """Drives a recorded trajectory; ignores the music and the AV."""
 
-    __slots__ = ("recording", "_checked_dt", "_commands", "_final", "_positions", "_n")
+    __slots__ = ("recording", "_checked_dt", "_commands", "_final", "_positions", "_n", "_origin")
 
     def __init__(self, recording: Recording) -> None:
         self.recording = recording
@@ -135,9 +136,11 @@ class ReplayDriver:
             self._commands = ()
             self._positions = rec.values
             self._final = BRAKE  # set once the step is known (needs dt)
+        self._origin: float | None = None  # route_position that stands for the first row
 
     def reset(self, *, mood: Mood, rng: np.random.Generator) -> None:
         Mood.parse(mood)
+        self._origin = None
 
     def _check_dt(self, dt: float) -> None:
         rec = self.recording
@@ -162,7 +165,10 @@ class ReplayDriver:
             return self._commands[k] if k < self._n else self._final
         if k >= self._n - 1:  # positions: past the last row, hold the last speed
             return self._final
-        return _command((self._positions[k + 1] - view.route_position) / dt)
+        origin = self._origin
+        if origin is None:
+            origin = self._origin = view.route_position - self._positions[0]
+        return _command((origin + self._positions[k + 1] - view.route_position) / dt)
 
 
 def make_replay_driver(params: Mapping[str, Any], rng: np.random.Generator) -> ReplayDriver:

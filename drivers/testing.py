@@ -5,9 +5,10 @@ command moves the human car as SUMO would under speedMode 38 (towards the FORWAR
 within accel/decel, BRAKE to a standstill, REVERSE back by speed * dt), and a scripted AV
 picks a target speed at the paper's three decision points (start, half-way, its stop line;
 after a BRAKE it waits and then goes FAST). A crash is both cars inside the conflict zone.
-Defaults follow the default network as described to the drivers package (our assumptions):
-both cars start 100 m before the conflict point, stop lines 7 m before it, 4.5 m cars,
-3.2 m lanes, accel 3 m/s^2, decel 6 m/s^2, FAST 14 m/s, SLOW 7 m/s.
+Defaults follow the shipped crossing (`sumo_net/networks/crossing`): the human's front
+bumper starts 93.9 m and the AV's 97.1 m before the conflict point, stop lines 5.6 m before
+it, 4.5 x 1.8 m cars, 155.5 m to drive each, accel 3 m/s^2, decel 6 m/s^2, max 16 m/s,
+FAST 14 m/s, SLOW 7 m/s.
 """
 
 from __future__ import annotations
@@ -24,15 +25,15 @@ class Crossing:
     """Geometry and kinematics of the stand-in (SI units; distances to the conflict point)."""
 
     dt: float = 0.1
-    human_start: float = -100.0
-    av_start: float = -100.0
+    human_start: float = -93.9
+    av_start: float = -97.1
     human_speed0: float = 0.0
     av_speed0: float = 0.0
-    stopline: float = -7.0
-    half_lane: float = 1.6
+    stopline: float = -5.6
+    half_width: float = 0.9
     length: float = 4.5
-    human_route: float = 160.0
-    av_route: float = 160.0
+    human_route: float = 155.5
+    av_route: float = 155.5
     accel: float = 3.0
     decel: float = 6.0
     max_speed: float = 16.0
@@ -40,11 +41,13 @@ class Crossing:
 
     @property
     def clear(self) -> float:
-        """Distance past the conflict point at which a car's rear has left the other lane."""
-        return self.half_lane + self.length
+        """Distance past the conflict point at which a car's rear has left the other's path."""
+        return self.half_width + self.length
 
     def in_zone(self, x: float) -> bool:
-        return -self.half_lane < x < self.clear
+        """The car's body overlaps the other car's path (front past -half_width, rear not
+        yet past +half_width)."""
+        return -self.half_width < x < self.clear
 
 
 @dataclass(slots=True)
@@ -70,7 +73,7 @@ class ScriptedAV:
             return 0.0
         if self.plan == "K":
             return v
-        half = 0.5 * c.av_start
+        half = 0.5 * (c.av_start + c.stopline)  # half-way to its stop line, as the world
         if self._stage == 0:
             self._stage, self._target = 1, self._speed(self.plan[0])
         if self._stage == 1 and x >= half:

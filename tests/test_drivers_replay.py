@@ -41,7 +41,7 @@ def test_shipped_example_is_a_plausible_15_s_drive_of_160_m():
 def test_default_file_is_the_example_and_it_is_followed_in_closed_loop():
     d = make_replay_driver({}, np.random.default_rng(0))
     assert d.recording.path == EXAMPLE_REPLAY
-    c = Crossing(av_start=-400.0)
+    c = Crossing(av_start=-400.0, human_start=-100.0, human_route=160.0)
     out = run_trial(d, Mood.SAD, np.random.default_rng(0), ScriptedAV("B"), c, record=True)
     rec = d.recording
     for t, x, *_ in out.trace[1:150]:
@@ -57,6 +57,15 @@ def test_position_commands_reach_the_next_row_and_reverse_for_negative_steps(tmp
     cmd = d.act(view(0.1, pos=0.8))  # fell short: asks for the rest
     assert cmd.kind is CommandKind.REVERSE and cmd.speed == pytest.approx(3.0)
     assert d.act(view(0.2, pos=0.5)) is BRAKE
+
+
+def test_positions_are_relative_to_where_the_car_starts(tmp_path):
+    # e.g. a world that counts route_position from the route's start, the car 4.5 m along it
+    d = driver_for(write(tmp_path, "time,position\n0,10\n0.1,11\n0.2,13\n"))
+    assert d.act(view(0.0, pos=4.5)).speed == pytest.approx(10.0)
+    assert d.act(view(0.1, pos=5.5)).speed == pytest.approx(20.0)
+    d.reset(mood=Mood.SAD, rng=np.random.default_rng(0))  # a new trial takes a new origin
+    assert d.act(view(0.0, pos=0.0)).speed == pytest.approx(10.0)
 
 
 def test_speed_rows_are_commanded_and_the_last_speed_is_held(tmp_path):
