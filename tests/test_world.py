@@ -298,3 +298,23 @@ def test_sumo_reason_is_reported_when_it_refuses_the_net(tmp_path: Path, crossin
     assert "Process Error" not in str(info.value)
     world = World(crossing)  # a failed start leaves the process usable
     world.close()
+
+
+def test_traffic_lights_are_switched_off_for_our_cars(tmp_path: Path, crossing,
+                                                      make_world) -> None:
+    nodes = (crossing.net_file.parent / "crossing.nod.xml").read_text()
+    nodes = nodes.replace('<node id="C" x="0.0" y="0.0" type="priority"/>',
+                          '<node id="C" x="0.0" y="0.0" type="traffic_light"/>')
+    (tmp_path / "tls.nod.xml").write_text(nodes)
+    (tmp_path / "tls.edg.xml").write_text((crossing.net_file.parent / "crossing.edg.xml")
+                                          .read_text())
+    from sumo_net.netbuild import build_net
+
+    net = build_net(tmp_path / "tls.nod.xml", tmp_path / "tls.edg.xml", tmp_path / "tls.net.xml")
+    spec = load_network(net, av_route=["W2C", "C2E"], human_route=["S2C", "C2N"])
+    assert spec.tls == "C"
+    world = make_world(spec)
+    signalled = run_trial(world, human_speed=10.0, delay=6.0)  # the human meets a red light
+    world.close()
+    plain = run_trial(make_world(crossing), human_speed=10.0, delay=6.0)
+    assert signalled == plain  # neither car ever waited at the signal
