@@ -3,13 +3,14 @@
 Every step the driver asks one question, "may I go before the AV?", and acts on a changed
 answer only after its reaction delay (plus its hesitation when it is standing still with the
 AV near). It goes when the AV has crossed, is stopped, is braking to a stop before its path,
-or is far enough away: the AV's time to reach the driver's path (its distance over its
-current speed, as a person would judge it) must exceed the driver's own time to clear the
-conflict zone by the accepted gap. Otherwise it yields: it keeps its speed while it can
-still stop comfortably and brakes to stand just before its stop line. Once it can no longer
-stop comfortably it is committed and drives through, unless a collision is certain and a
-hard stop before the AV's path is still possible. Stopped past its stop line while the AV
-comes, it backs up a little. Having waited `max_wait` seconds it goes anyway.
+or is far enough away: the AV's time to reach the driver's path, judged as its distance over
+its perceived speed (fast AVs are underestimated), must exceed the driver's own time to
+clear the conflict zone by the accepted gap. Otherwise it yields: it keeps its speed while
+it can still stop comfortably and brakes to stand just before its stop line. Once it can no
+longer stop comfortably it is committed and drives through, unless the AV looms, a collision
+is certain and a hard stop before the AV's path is still possible. Stopped past its stop
+line while the AV comes, it backs up a little. Having waited `max_wait` seconds it goes
+anyway (unless the AV stands in its path). docs/drivers.md has the full description.
 
 The music shifts the traits (`drivers.traits`): under sad music the driver cruises slower,
 waits for a larger gap and hesitates longer; under happy music the reverse.
@@ -28,7 +29,6 @@ from drivers.params import parse_params
 from drivers.traits import MoodParams, Traits, TrialTraits, draw_traits, trial_traits
 
 _FORWARD = CommandKind.FORWARD
-_INF = math.inf
 
 
 class MoodDriver:
