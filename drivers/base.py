@@ -57,7 +57,8 @@ class DriverView:
     route_length: float
     """Own route length, m; the trial ends for this car when it has driven it all."""
     route_position: float
-    """Own front bumper's position along the own route, m (0 at the start)."""
+    """Own front bumper's position along the own route, m (0 is the start of the route's
+    first lane; a car starts with its front bumper one car length in)."""
     stopline_distance: float
     """Own stop line's signed distance to the conflict point, m (negative: before it)."""
     clear_distance: float

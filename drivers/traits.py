@@ -39,17 +39,17 @@ class MoodParams:
 
     # -- the population of participants (between-person spread) --
     cruise_speed_mean: float = param(
-        12.5, unit="m/s", low=2, high=16, doc="mean neutral-mood cruise speed"
+        12.0, unit="m/s", low=2, high=16, doc="mean neutral-mood cruise speed"
     )
     cruise_speed_sd: float = param(
-        1.2, unit="m/s", low=0, high=5, doc="between-participant sd of the cruise speed"
+        0.8, unit="m/s", low=0, high=5, doc="between-participant sd of the cruise speed"
     )
     accel_mean: float = param(
         2.3, unit="m/s^2", low=0.3, high=6, doc="mean rate at which a driver raises its speed"
     )
     accel_sd: float = param(0.3, unit="m/s^2", low=0, high=3, doc="sd of the acceleration")
     gap_mean: float = param(
-        2.0,
+        1.5,
         unit="s",
         low=0,
         high=10,
@@ -73,10 +73,10 @@ class MoodParams:
     )
     reaction_delay_sd: float = param(0.15, unit="s", low=0, high=1, doc="sd of the delay")
     sensitivity_mean: float = param(
-        0.7, unit="1", low=0, high=1, doc="mean mood sensitivity (0: music has no effect)"
+        0.9, unit="1", low=0, high=1, doc="mean mood sensitivity (0: music has no effect)"
     )
     sensitivity_concentration: float = param(
-        4.0,
+        1.5,
         unit="1",
         low=0.5,
         high=1000,
@@ -84,14 +84,14 @@ class MoodParams:
     )
     # -- the mood effect, for a fully sensitive participant (s = 1) --
     mood_speed_effect: float = param(
-        0.16,
+        0.3,
         unit="1",
         low=0,
         high=0.9,
         doc="relative cruise-speed change: happy x(1+e), sad x(1-e)",
     )
     mood_gap_effect: float = param(
-        0.6, unit="1", low=0, high=0.9, doc="relative accepted-gap change: sad x(1+e), happy x(1-e)"
+        0.9, unit="1", low=0, high=0.9, doc="relative accepted-gap change: sad x(1+e), happy x(1-e)"
     )
     mood_hesitation_effect: float = param(
         0.5, unit="1", low=0, high=0.9, doc="relative hesitation change: sad x(1+e), happy x(1-e)"

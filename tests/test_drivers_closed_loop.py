@@ -49,7 +49,9 @@ def av_reward(runs) -> float:
     )
 
 
-@pytest.mark.parametrize("plan", ["SSF", "FSF", "FFF"])
+# Not against an AV that stays FAST: it reaches the crossing with the (fast) happy drivers,
+# who then have to stop for it, while the slower sad drivers arrive after it has passed.
+@pytest.mark.parametrize("plan", ["SSF", "FSF"])
 def test_sad_participants_take_longer_than_happy_ones(plan):
     out = outcomes(plan)
     slower = 0
