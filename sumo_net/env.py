@@ -57,8 +57,10 @@ class CrossingEnv(gym.Env):
     ## Reward and episode end
     0 on every intermediate step; on the last, `-t - 100 * crashed` with `t` the AV's
     completion time (the elapsed time if it did not finish), so an episode's return is the
-    paper's reward `r = -t - crashed * 100`. `terminated` when both cars finished or they
-    crashed; `truncated` at the spec's `max_trial_time`. The final `info["summary"]` holds the
+    paper's reward `r = -t - crashed * 100`. A trial that reaches the spec's
+    `max_trial_time` unfinished (the paper's trials had no time limit) also loses the spec's
+    `timeout_penalty` (default 100: never crossing is as bad as a crash; 0 gives plain -t).
+    `terminated` when both cars finished or they crashed; `truncated` at `max_trial_time`. The final `info["summary"]` holds the
     trial summary (completion times, crashed, timed out, mean speeds, each decision).
 
     ## Arguments
@@ -220,7 +222,8 @@ class CrossingEnv(gym.Env):
             "timed_out": bool(snap.timed_out),
             "av_mean_speed": sums[0] / steps[0] if steps[0] else 0.0,
             "human_mean_speed": sums[1] / steps[1] if steps[1] else 0.0,
-            "reward": -t - 100.0 * float(snap.crashed),
+            "reward": -t - 100.0 * float(snap.crashed)
+            - self.spec_net.timeout_penalty * float(snap.timed_out),
             "decisions": list(self._decisions),
         }
 

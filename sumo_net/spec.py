@@ -65,6 +65,7 @@ class NetworkSpec:
     route_file: Path | None
     step_length: float  # s
     max_trial_time: float  # s
+    timeout_penalty: float  # added to -t when a trial reaches max_trial_time unfinished
     fast_speed: float  # m/s
     slow_speed: float  # m/s
     av: VehicleSpec
@@ -100,12 +101,14 @@ class NetworkSpec:
             f"(signed to conflict: {start - self.av_conflict:.1f}, {mid - self.av_conflict:.1f}, "
             f"{stop - self.av_conflict:.1f} m)",
             f"AV speeds    FAST {self.fast_speed:g} m/s, SLOW {self.slow_speed:g} m/s",
-            f"timing       step {self.step_length:g} s, max trial {self.max_trial_time:g} s",
+            f"timing       step {self.step_length:g} s, max trial {self.max_trial_time:g} s "
+            f"(timeout penalty {self.timeout_penalty:g})",
         ]
         return "\n".join(rows)
 
 
-_TOP_KEYS = {"net", "routes", "step_length", "max_trial_time", "fast_speed", "slow_speed",
+_TOP_KEYS = {"net", "routes", "step_length", "max_trial_time", "timeout_penalty", "fast_speed",
+             "slow_speed",
              "av", "human"}
 _VEHICLE_KEYS = {f.name for f in fields(VehicleSpec)}
 
@@ -157,6 +160,7 @@ def _build(path: Path, raw: Mapping[str, Any]) -> NetworkSpec:
             raise NetworkError(f"{where}: file not found: {f}")
     step = _number(where, raw, "step_length", 0.1, low=1e-3, high=1.0)
     max_time = _number(where, raw, "max_trial_time", 60.0, low=1.0, high=3600.0)
+    timeout_penalty = _number(where, raw, "timeout_penalty", 100.0, low=0.0, high=1e6)
     fast = _number(where, raw, "fast_speed", 14.0, low=0.1, high=70.0)
     slow = _number(where, raw, "slow_speed", 7.0, low=0.1, high=70.0)
     if slow >= fast:
@@ -175,7 +179,8 @@ def _build(path: Path, raw: Mapping[str, Any]) -> NetworkSpec:
     geo = _conflict(where, net, av_path, human_path)
     spec = NetworkSpec(
         name=path.stem.removesuffix(".net"), net_file=net_file, route_file=route_file,
-        step_length=step, max_trial_time=max_time, fast_speed=fast, slow_speed=slow,
+        step_length=step, max_trial_time=max_time, timeout_penalty=timeout_penalty,
+        fast_speed=fast, slow_speed=slow,
         av=av, human=human, av_path=av_path, human_path=human_path, **geo,
     )
     if spec.decision_positions[1] >= spec.av_stopline or av.length >= spec.av_stopline:

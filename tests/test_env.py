@@ -88,10 +88,12 @@ def test_return_is_the_papers_reward_and_summary_is_complete() -> None:
         _, total, info = play(env, seed=seed, options={"mood": "happy"})
         s = info["summary"]
         t = s["av_time"] if s["av_time"] is not None else info.get("elapsed", None)
+        assert total == pytest.approx(s["reward"])
         if s["crashed"]:
             crashes += 1
-            assert s["av_time"] is None
-            assert total == pytest.approx(s["reward"]) and s["reward"] < -100
+            assert s["av_time"] is None and s["reward"] < -100
+        elif s["timed_out"]:
+            assert s["reward"] == pytest.approx(-env.spec_net.max_trial_time - 100.0)
         else:
             assert total == pytest.approx(-t)
         assert s["mood"] == "happy" and s["decisions"][0]["point"] == "start"
