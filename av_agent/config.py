@@ -56,9 +56,9 @@ class AgentConfig:
     gamma: discount; the paper's 0.9.
     hidden: width of each of the two hidden ReLU layers; the paper's 32.
     learning_rate: Adam step size (other Adam settings: torch defaults). The paper names no
-        optimiser. 1e-3 is Adam's default; on a synthetic flag-dependent problem it tied with
-        5e-4 and was the faster of the two at crash-sized rewards, while 1e-4 learned too slowly
-        and 3e-3 .. 1e-2 overfit each 20-trial replay batch (docs/agent.md, "Learning rate").
+        optimiser; this library default is Adam's own 1e-3. The study runs at 5e-4 (its
+        `[agent] learning_rate`): there 1e-3 let the aware model fit noise in the music flag
+        and the mood-blind control came out significant (docs/agent.md, "Learning rate").
     replay_trials: trials drawn, uniformly with replacement, for each training call; paper 20.
     iterations: gradient steps per training call (one call after every trial); paper 100.
     target: "mc" = the paper's Monte-Carlo target r_i = gamma^(T-i) * r_T;

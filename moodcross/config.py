@@ -123,7 +123,7 @@ class AgentSettings:
 
     gamma: float = 0.9  # discount factor, (0, 1]; paper: "set to gamma = 0.9"
     hidden: int = 32  # units in each of the two hidden ReLU layers, >= 1; paper: 32
-    learning_rate: float = 1e-3  # optimizer step, (0, 1]; not given in the paper
+    learning_rate: float = 5e-4  # Adam step, (0, 1]; not given in the paper (docs/agent.md)
     replay_trials: int = 20  # whole trials resampled after each trial, >= 1; paper: 20
     iterations: int = 100  # training iterations on them after each trial, >= 0; paper: 100
     #: regression target: "mc" fits Q(s_i, a_i) to gamma^(T-i) * r_T as the paper writes;
