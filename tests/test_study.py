@@ -205,3 +205,40 @@ def test_ray_backend_gives_the_same_tables(tmp_path: Path) -> None:
     process = run(tmp_path, "process", config, "--workers", "2")
     ray_run = run(tmp_path, "ray", config, "--workers", "2", "--backend", "ray")
     assert tables(process) == tables(ray_run)
+
+
+FIGURES = ("fig3_completion_by_phase.png", "fig4_completion_by_mood.png",
+           "fig5_speed_difference.png", "fig6_action_frequencies.png",
+           "fig7_stopline_actions.png", "fig8_crash_rates.png", "learning_curve.png")
+
+
+def test_run_ends_with_the_report_of_its_real_records(tmp_path: Path) -> None:
+    import json
+
+    from moodcross.report import STATS_KEYS
+
+    # 8 blocks of 2 trials: both models meet both moods in the exploitation half
+    config = tmp_path / "eight.toml"
+    config.write_text("participants = 2\nblocks = 8\ntrials_per_block = 2\n"
+                      "explore_blocks = 4\nseed = 3\n")
+    out = tmp_path / "run"
+    proc = moodcross("run", "--config", str(config), "--out", str(out), "--workers", "2")
+    assert "explore" in proc.stdout and "crash rate" in proc.stdout  # the summary table
+    report = out / "report"
+    for name in FIGURES:
+        data = (report / name).read_bytes()
+        assert data.startswith(b"\x89PNG\r\n\x1a\n") and len(data) > 5000, name
+    stats = json.loads((report / "stats.json").read_text())
+    assert set(STATS_KEYS) <= set(stats)
+    assert stats["run"]["participants"] == 2 if "participants" in stats["run"] else True
+    claims = stats["claims"]
+    assert len(claims) == 6
+    assert all(c["verdict"] in {"reproduced", "not reproduced", "not testable here"}
+               for c in claims)
+    markdown = (report / "report.md").read_text()
+    assert markdown.count("**reproduced**") + markdown.count("**not reproduced**") \
+        + markdown.count("**not testable here**") >= 6
+    # the report can be redone from the run directory alone
+    (report / "stats.json").unlink()
+    moodcross("report", str(out))
+    assert json.loads((report / "stats.json").read_text()) == stats
