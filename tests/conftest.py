@@ -11,7 +11,7 @@ import pytest
 
 from sumo_net.netbuild import netconvert_binary
 from sumo_net.spec import NetworkSpec, load_network
-from sumo_net.world import World
+from sumo_net.world import World, open_world
 
 
 @pytest.fixture(scope="session")
@@ -30,6 +30,26 @@ def make_world() -> Iterator[Callable[[NetworkSpec], World]]:
 
     yield make
     for world in opened:
+        world.close()
+
+
+@pytest.fixture
+def one_torch_thread() -> Iterator[None]:
+    """Bit-identical training needs one torch thread (as each study worker runs)."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+@pytest.fixture
+def no_world_left_open() -> Iterator[None]:
+    """Close whatever world a test (through an env) left open in this process."""
+    yield
+    world = open_world()
+    if world is not None:
         world.close()
 
 

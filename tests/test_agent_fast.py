@@ -11,12 +11,7 @@ from av_agent.network import state_dict
 from av_agent.reference import PlainPair
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def replay_batch(seed: int, shared_init: bool = True):

@@ -12,15 +12,8 @@ from gymnasium.utils.env_checker import check_env
 import sumo_net
 from sumo_net.env import CrossingEnv
 from sumo_net.errors import NetworkError
-from sumo_net.world import open_world
 
-
-@pytest.fixture(autouse=True)
-def no_world_left_open():
-    yield
-    world = open_world()
-    if world is not None:
-        world.close()
+pytestmark = pytest.mark.usefixtures("no_world_left_open")
 
 
 def play(env, seed, actions=None, options=None):

@@ -11,17 +11,10 @@ import pytest
 
 from drivers.registry import available_drivers, load_driver
 from sumo_net.env import CrossingEnv
-from sumo_net.world import open_world
 
 SLOW = 1  # a fixed AV policy: SLOW at every decision
 
-
-@pytest.fixture(autouse=True)
-def no_world_left_open():
-    yield
-    world = open_world()
-    if world is not None:
-        world.close()
+pytestmark = pytest.mark.usefixtures("no_world_left_open")
 
 
 def human_times(env: CrossingEnv, mood: str, trials: int, first_seed: int = 0,
@@ -75,19 +68,17 @@ def test_sumo_driver_never_crashes_into_a_driving_av() -> None:
     env.close()
 
 
-def test_replay_reproduces_its_recorded_positions(tmp_path: Path) -> None:
-    from sumo_net.world import World  # noqa: F401 - the env below owns the world
-
-    env = CrossingEnv(driver="mood", driver_seed=5)
-    env.reset(seed=3, options={"mood": "sad"})
+def human_track(env: CrossingEnv, seed: int, mood: str) -> list[tuple[float, float]]:
+    """(time, human arc length) at every simulation step of one SLOW-AV trial."""
+    env.reset(seed=seed, options={"mood": mood})
     world = env._world
-    recorded = [(0.0, world.human.arc)]
-    original_step = world.step
+    track = [(0.0, world.human.arc)]
+    step = world.step
 
     def recording_step(cmd):
-        snap = original_step(cmd)
+        snap = step(cmd)
         if not world.human.done:
-            recorded.append((snap.time, world.human.arc))
+            track.append((snap.time, world.human.arc))
         return snap
 
     world.step = recording_step
@@ -96,28 +87,16 @@ def test_replay_reproduces_its_recorded_positions(tmp_path: Path) -> None:
         if terminated or truncated:
             break
     env.close()
+    return track
+
+
+def test_replay_reproduces_its_recorded_positions(tmp_path: Path) -> None:
+    recorded = human_track(CrossingEnv(driver="mood", driver_seed=5), 3, "sad")
     start = recorded[0][1]
     csv = tmp_path / "drive.csv"
     csv.write_text("time,position\n" + "".join(f"{t!r},{p - start!r}\n" for t, p in recorded))
-
-    env = CrossingEnv(driver="replay", driver_params={"file": str(csv)})
-    env.reset(seed=3, options={"mood": "happy"})
-    world = env._world
-    replayed = [(0.0, world.human.arc)]
-    original_step = world.step
-
-    def replay_step(cmd):
-        snap = original_step(cmd)
-        if not world.human.done:
-            replayed.append((snap.time, world.human.arc))
-        return snap
-
-    world.step = replay_step
-    while True:
-        _, _, terminated, truncated, _ = env.step(SLOW)
-        if terminated or truncated:
-            break
-    env.close()
+    replayed = human_track(CrossingEnv(driver="replay", driver_params={"file": str(csv)}), 3,
+                           "happy")
     n = min(len(recorded), len(replayed))
     assert n > 100 and abs(len(recorded) - len(replayed)) <= 1
     errors = [abs(a[1] - b[1]) for a, b in zip(recorded[:n], replayed[:n])]
