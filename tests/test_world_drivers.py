@@ -143,3 +143,14 @@ def test_a_third_party_driver_found_through_its_entry_point(tmp_path: Path,
     sad = human_times(env, "sad", 1)
     env.close()
     assert happy and sad and sad[0] > happy[0] + 3
+
+
+def test_drivers_command_lists_each_driver_with_its_description() -> None:
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-m", "moodcross.cli", "drivers"], check=True,
+                         capture_output=True, text=True).stdout.splitlines()
+    names = {line.split()[0]: line.split(None, 1)[1] for line in out}
+    assert {"mood", "mood-blind", "sumo", "replay"} <= set(names)
+    assert all(description.strip() for description in names.values())
