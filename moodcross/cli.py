@@ -10,7 +10,6 @@ from collections.abc import Sequence
 from drivers.base import DriverError
 from sumo_net.errors import NetworkError
 
-
 # Each package's one error class, looked up only if that package was imported: an error
 # class of a module that never loaded cannot have been raised, and check-net should not pay
 # for importing torch or matplotlib.

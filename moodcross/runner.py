@@ -13,6 +13,7 @@ Run directory:
 from __future__ import annotations
 
 import json
+import logging
 import multiprocessing as mp
 import os
 import platform
@@ -24,11 +25,19 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
-from moodcross.config import (ConfigError, RunSettings, StudyConfig, apply_overrides,
-                              diff_configs, load_config, parse_config, to_toml)
+from moodcross.config import (
+    ConfigError,
+    RunSettings,
+    StudyConfig,
+    apply_overrides,
+    diff_configs,
+    load_config,
+    parse_config,
+    to_toml,
+)
 from moodcross.errors import MoodcrossError
 from moodcross.records import checkpoint_path, is_done, mark_done, merge_parts, part_paths
 from moodcross.session import ParticipantFailed, ResumingWriter, run_participant, study_network
@@ -201,7 +210,7 @@ def _run_ray(config: StudyConfig, pending: Sequence[int], run_dir: Path, setting
     if started_here:
         ray.init(address=settings.ray_address, include_dashboard=False,
                  num_cpus=None if settings.ray_address else settings.worker_count(),
-                 log_to_driver=False, logging_level="ERROR")
+                 log_to_driver=False, logging_level=logging.ERROR)
     task = ray.remote(num_cpus=1)(participant_rows)
     refs = {task.remote(config, p): p for p in pending}
     failures: list[Failure] = []
@@ -293,7 +302,7 @@ def _finished_trials(run_dir: Path, participant: int) -> int:
 
 
 def _stamp(t: float) -> str:
-    return datetime.fromtimestamp(t, tz=timezone.utc).isoformat(timespec="seconds")
+    return datetime.fromtimestamp(t, tz=UTC).isoformat(timespec="seconds")
 
 
 class _NoBar:

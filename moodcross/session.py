@@ -16,7 +16,7 @@ from moodcross import seeds
 from moodcross.config import StudyConfig
 from moodcross.errors import MoodcrossError
 from moodcross.protocol import TrialPlan, participant_schedule
-from moodcross.records import Row, format_rows, read_lines, repair_parts, PartWriter
+from moodcross.records import PartWriter, Row, format_rows, read_lines, repair_parts
 from sumo_net.env import ACTIONS, CrossingEnv, observation_scale
 from sumo_net.spec import NetworkSpec, load_network
 
@@ -57,7 +57,9 @@ def run_trial(env: CrossingEnv, agent: LearnerPair, config: StudyConfig, partici
     obs, info = env.reset(seed=seeds.int_seed(config.seed, participant, "env", *plan.seed_key),
                           options={"mood": plan.mood})
     model = "random" if plan.warmup else plan.model
-    observations, actions, rows = [], [], []
+    observations: list[np.ndarray] = []
+    actions: list[int] = []
+    rows: list[Row] = []
     while True:
         if model == "random":
             action, q = agent.random_action(), None

@@ -55,7 +55,7 @@ def main() -> None:
               f"peak worker RSS {r['peak_rss_mb']:6.0f} MB")
     per = results[1]["wall_s"] / opts.participants
     print(f"per participant    {per:.2f} s (1 worker)")
-    print(f"goal               <= 30 s with 2 workers, <= 600 MB per worker")
+    print("goal               <= 30 s with 2 workers, <= 600 MB per worker")
     print(json.dumps({"wall_s_1_worker": round(results[1]["wall_s"], 2),
                       "wall_s_2_workers": round(results[2]["wall_s"], 2),
                       "per_participant_s": round(per, 3),

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
@@ -12,7 +12,10 @@ from drivers.base import Driver, Mood
 from drivers.registry import load_driver
 from sumo_net.errors import NetworkError
 from sumo_net.spec import NetworkSpec, load_network
-from sumo_net.world import World, WorldAlreadyOpen
+from sumo_net.world import Snapshot, World, WorldAlreadyOpen
+
+if TYPE_CHECKING:
+    from sumo_net.render import Renderer
 
 ACTIONS = ("FAST", "SLOW", "BRAKE")
 FAST, SLOW, BRAKE = range(3)
@@ -37,7 +40,7 @@ class CrossingEnv(gym.Env):
     ## Observation: `Box(float32)` of 9 values (8 with `music_aware=False`)
     | index | name        | unit | meaning |
     |-------|-------------|------|---------|
-    | 0 | av_pos      | m   | AV front's signed distance to the conflict point (negative: before it) |
+    | 0 | av_pos      | m   | AV front's signed distance to the conflict point (< 0: before) |
     | 1 | human_pos   | m   | the same for the human car |
     | 2 | av_speed    | m/s | AV speed |
     | 3 | human_speed | m/s | human speed (negative while reversing) |
@@ -60,8 +63,9 @@ class CrossingEnv(gym.Env):
     paper's reward `r = -t - crashed * 100`. A trial that reaches the spec's
     `max_trial_time` unfinished (the paper's trials had no time limit) also loses the spec's
     `timeout_penalty` (default 100: never crossing is as bad as a crash; 0 gives plain -t).
-    `terminated` when both cars finished or they crashed; `truncated` at `max_trial_time`. The final `info["summary"]` holds the
-    trial summary (completion times, crashed, timed out, mean speeds, each decision).
+    `terminated` when both cars finished or they crashed; `truncated` at `max_trial_time`.
+    The final `info["summary"]` holds the trial summary (completion times, crashed, timed
+    out, mean speeds, each decision).
 
     ## Arguments
     - `network`: a `NetworkSpec`, a shipped network name, a spec `.toml` path (default: the
@@ -102,7 +106,8 @@ class CrossingEnv(gym.Env):
         self.action_space = gym.spaces.Discrete(3)
         low, high = _bounds(spec)
         n = 9 if self.music_aware else 8
-        self.observation_space = gym.spaces.Box(low[:n], high[:n], dtype=np.float32)
+        self._box = gym.spaces.Box(low[:n], high[:n], dtype=np.float32)
+        self.observation_space = self._box
         try:
             self._world = World(spec)
         except WorldAlreadyOpen:
@@ -111,8 +116,8 @@ class CrossingEnv(gym.Env):
                 "one simulation per process, so gymnasium's sync vector env would silently "
                 "share one simulation between its envs; use gymnasium.make_vec(..., "
                 "vectorization_mode='async') or close the other env first") from None
-        self._renderer = None
-        self._snap = None
+        self._renderer: Renderer | None = None
+        self._snap: Snapshot | None = None
 
     # -- gymnasium API -----------------------------------------------------------------------
 
@@ -192,21 +197,22 @@ class CrossingEnv(gym.Env):
                                    None if human.done else human.arc)
 
     def close(self) -> None:
-        world = getattr(self, "_world", None)
+        world: World | None = getattr(self, "_world", None)
         if world is not None:
             world.close()
-            self._world = None
+            del self._world
 
     # -- internals ---------------------------------------------------------------------------
 
     def _observe(self) -> np.ndarray:
         s = self._snap
+        assert s is not None  # reset() came first
         values = [s.av_pos, s.human_pos, s.av_speed, s.human_speed, s.time,
                   float(s.av_done), float(s.human_done), float(s.crashed)]
         if self.music_aware:
             values.append(self._happy)
         obs = np.asarray(values, dtype=np.float32)
-        return np.clip(obs, self.observation_space.low, self.observation_space.high)
+        return np.clip(obs, self._box.low, self._box.high)
 
     def _summary(self, snap) -> dict[str, Any]:
         av_time = self._world.av_finish_time

@@ -35,7 +35,7 @@ class Renderer:
         self.background[:] = GRASS
         for lane in lanes:
             shape = lane.getShape()
-            for (ax, ay), (bx, by) in zip(shape, shape[1:]):
+            for (ax, ay), (bx, by) in zip(shape, shape[1:], strict=False):
                 self._stroke(self.background, (ax, ay), (bx, by), lane.getWidth() / 2, ROAD)
 
     def _pixels(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -254,8 +254,8 @@ def _route_path(where: str, net: sumolib.net.Net, who: str,
         if lanes:
             break
     if not lanes:
-        broken = next(f"'{a.getID()}' -> '{b.getID()}'" for a, b in zip(edges, edges[1:])
-                      if b not in a.getOutgoing())
+        broken = next(f"'{a.getID()}' -> '{b.getID()}'"
+                      for a, b in zip(edges, edges[1:], strict=False) if b not in a.getOutgoing())
         raise NetworkError(f"{where}: {who} route is not connected: no lane leads {broken}")
     offsets, arc = [], 0.0
     for lane in lanes:

@@ -16,9 +16,10 @@ from __future__ import annotations
 import math
 import os
 import tempfile
+from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Iterator, NamedTuple
+from typing import NamedTuple
 
 import libsumo
 
@@ -62,7 +63,7 @@ class _Car:
 
     def __init__(self, vid: str, vtype: VehicleSpec, path, conflict: float) -> None:
         self.vid, self.vtype, self.path, self.conflict = vid, vtype, path, conflict
-        self.offsets = dict(zip(path.lanes, path.offsets))
+        self.offsets = dict(zip(path.lanes, path.offsets, strict=True))
 
     def reset(self) -> None:
         self.arc = self.vtype.length

@@ -10,7 +10,6 @@ from av_agent.fast import StackedTrainer
 from av_agent.network import state_dict
 from av_agent.reference import PlainPair
 
-
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 

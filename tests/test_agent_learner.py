@@ -10,7 +10,6 @@ from av_agent import AgentConfig, AgentError, LearnerPair, td_targets
 from av_agent.bench import synthetic_trial
 from av_agent.reference import PlainPair
 
-
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 

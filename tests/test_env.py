@@ -67,7 +67,8 @@ def test_same_seed_same_episode_different_seed_different() -> None:
     a = play(env, seed=11, actions=[0, 2, 1, 0])
     b = play(env, seed=11, actions=[0, 2, 1, 0])
     c = play(env, seed=12, actions=[0, 2, 1, 0])
-    assert all(np.array_equal(x, y) for x, y in zip(a[0], b[0])) and len(a[0]) == len(b[0])
+    assert len(a[0]) == len(b[0])
+    assert all(np.array_equal(x, y) for x, y in zip(a[0], b[0], strict=True))
     assert a[2]["summary"] == b[2]["summary"]
     assert a[2]["summary"] != c[2]["summary"]
     env.close()

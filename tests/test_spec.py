@@ -86,7 +86,8 @@ def test_check_net_errors_are_one_line(crossing, args, message) -> None:
 
 def test_disconnected_route(tmp_path: Path) -> None:
     net = write_net(tmp_path, CROSS_NODES.format(kind="priority"), CROSS_EDGES)
-    with pytest.raises(NetworkError, match="av route is not connected: no lane leads 'C2E' -> 'W2C'"):
+    message = "av route is not connected: no lane leads 'C2E' -> 'W2C'"
+    with pytest.raises(NetworkError, match=message):
         load_network(net, av_route=["C2E", "W2C"], human_route=["S2C", "C2N"])
 
 

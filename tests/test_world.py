@@ -173,7 +173,7 @@ def test_reverse_moves_the_human_back_across_a_lane_boundary(crossing, make_worl
         snap = world.step(DriverCommand.reverse(2.0))
         positions.append(snap.human_pos)
     assert snap.human_speed == pytest.approx(-2.0)
-    assert all(b < a for a, b in zip(positions, positions[1:]))
+    assert all(b < a for a, b in zip(positions, positions[1:], strict=False))
     assert positions[-1] == pytest.approx(start - 80 * 2.0 * crossing.step_length, abs=1e-6)
     assert libsumo.vehicle.getLaneID(HUMAN) == crossing.human_path.lanes[0]  # back on approach
     snap = world.step(DriverCommand.forward(5.0))
@@ -190,7 +190,7 @@ def test_decision_events_fire_in_order_once_each(crossing, make_world) -> None:
     events = [(s.event, s.av_pos + crossing.av_conflict, s.av_speed) for s in trace if s.event]
     assert [e for e, _, _ in events] == ["mid", "stopline"]
     _, mid, stop = crossing.decision_positions
-    for (_, arc, speed), target in zip(events, (mid, stop)):
+    for (_, arc, speed), target in zip(events, (mid, stop), strict=True):
         assert target <= arc <= target + speed * crossing.step_length + 1e-9
 
 

@@ -99,7 +99,7 @@ def test_replay_reproduces_its_recorded_positions(tmp_path: Path) -> None:
                            "happy")
     n = min(len(recorded), len(replayed))
     assert n > 100 and abs(len(recorded) - len(replayed)) <= 1
-    errors = [abs(a[1] - b[1]) for a, b in zip(recorded[:n], replayed[:n])]
+    errors = [abs(a[1] - b[1]) for a, b in zip(recorded[:n], replayed[:n], strict=True)]
     assert max(errors) < 0.05, max(errors)
 
 
