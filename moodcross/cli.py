@@ -81,7 +81,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--driver-param", action="append", default=[], metavar="KEY=VALUE",
                      help="a driver parameter; repeatable")
     run.add_argument("--workers", type=int, help="worker processes (default: number of cores)")
-    run.add_argument("--out", help="run directory (default: runs/<config>-seed<N>)")
+    run.add_argument("--out", help="run directory (default: runs/<net>-<driver>-seed<N>)")
     run.add_argument("--resume", action="store_true", help="continue an interrupted run")
     run.add_argument("--force", action="store_true", help="overwrite an existing run directory")
     run.add_argument("--backend", choices=("process", "ray"), help="where participants run")

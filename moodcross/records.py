@@ -87,9 +87,10 @@ def read_lines(path: Path) -> list[str]:
     return lines[:-1]  # after the last "\n" there is either nothing or a torn line
 
 
-def repair_parts(run_dir: Path, participant: int) -> list[str]:
+def repair_parts(run_dir: Path, participant: int) -> tuple[list[str], list[str]]:
     """Cut a participant's part files back to its last complete trial; return the kept trial
-    lines. Decision rows of a trial whose trial row never got written are dropped too."""
+    and decision lines. Decision rows of a trial whose trial row never got written are
+    dropped too."""
     trials_path, decisions_path, _ = part_paths(run_dir, participant)
     trials = read_lines(trials_path)
     last = int(trials[-1].split(",")[1]) if trials else None
@@ -98,7 +99,7 @@ def repair_parts(run_dir: Path, participant: int) -> list[str]:
     for path, lines in ((trials_path, trials), (decisions_path, decisions)):
         if path.exists():
             _atomic_write(path, "".join(line + "\n" for line in lines))
-    return trials
+    return trials, decisions
 
 
 def mark_done(run_dir: Path, participant: int, n_trials: int, n_decisions: int) -> None:

@@ -39,7 +39,14 @@ from moodcross.config import (
     to_toml,
 )
 from moodcross.errors import MoodcrossError
-from moodcross.records import checkpoint_path, is_done, mark_done, merge_parts, part_paths
+from moodcross.records import (
+    checkpoint_path,
+    is_done,
+    mark_done,
+    merge_parts,
+    part_paths,
+    read_lines,
+)
 from moodcross.session import ParticipantFailed, ResumingWriter, run_participant, study_network
 
 _progress_queue = None  # set in each worker process by _init_worker
@@ -67,21 +74,34 @@ def _tick() -> None:
 def participant_job(config: StudyConfig, participant: int, run_dir: str) -> Failure | None:
     """Run one participant into `run_dir`'s part files (process backend)."""
     run = Path(run_dir)
-    writer = ResumingWriter(run, participant)
+    writer = None
     try:
+        writer = ResumingWriter(run, participant)
         agent = run_participant(config, participant, writer, tick=_tick)
         writer.close()
+        writer = None
         checkpoint = checkpoint_path(run, participant)
         checkpoint.parent.mkdir(parents=True, exist_ok=True)
         agent.save(checkpoint)
-        mark_done(run, participant, writer.n_trials, writer.n_decisions)
-    except ParticipantFailed as exc:
-        cause = exc.__cause__
+        mark_done(run, participant, *_counts(run, participant))
+    except Exception as exc:  # reported per participant; the other participants go on
+        cause = exc.__cause__ if isinstance(exc, ParticipantFailed) else exc
         user = isinstance(cause, MoodcrossError) or type(cause).__module__.startswith(
             ("sumo_net", "drivers", "av_agent"))
         detail = "" if user else "".join(traceback.format_exception(cause))
-        return Failure(participant, str(exc), detail)
+        message = str(exc) if isinstance(exc, ParticipantFailed) else \
+            f"participant {participant}: {type(exc).__name__}: {exc}"
+        return Failure(participant, message, detail)
+    finally:
+        if writer is not None:
+            writer.close()
     return None
+
+
+def _counts(run: Path, participant: int) -> tuple[int, int]:
+    """Trial and decision rows now in a participant's part files."""
+    trials, decisions, _ = part_paths(run, participant)
+    return len(read_lines(trials)), len(read_lines(decisions))
 
 
 def participant_rows(config: StudyConfig, participant: int) -> tuple[list, list, bytes]:
@@ -122,6 +142,18 @@ def default_out(config: StudyConfig) -> Path:
 
 def prepare_run_dir(config: StudyConfig, settings: RunSettings) -> Path:
     out = Path(settings.out) if settings.out else default_out(config)
+    try:
+        return _prepare(out, config, settings)
+    except OSError as exc:
+        raise MoodcrossError(f"{out}: cannot use as run directory: {exc.strerror or exc}") \
+            from None
+
+
+def _is_run_dir(path: Path) -> bool:
+    return (path / "config.toml").exists() or (path / "manifest.json").exists()
+
+
+def _prepare(out: Path, config: StudyConfig, settings: RunSettings) -> Path:
     existing = out.exists() and any(out.iterdir())
     if existing and settings.resume:
         recorded = out / "config.toml"
@@ -137,6 +169,9 @@ def prepare_run_dir(config: StudyConfig, settings: RunSettings) -> Path:
         raise MoodcrossError(f"{out}: run directory exists; use --resume to continue it or "
                              "--force to replace it")
     if existing:
+        if not _is_run_dir(out):  # --force replaces runs, never an unrelated folder
+            raise MoodcrossError(f"{out}: exists and is not a moodcross run directory; "
+                                 "refusing to replace it")
         shutil.rmtree(out)
     elif settings.resume:
         raise MoodcrossError(f"{out}: nothing to resume (no such run directory)")
@@ -158,9 +193,18 @@ def _versions() -> dict[str, str]:
     return found
 
 
-def _write_manifest(run_dir: Path, **fields: object) -> None:
+def _read_manifest(run_dir: Path) -> dict:
     path = run_dir / "manifest.json"
-    manifest = json.loads(path.read_text(encoding="utf-8")) if path.exists() else {}
+    try:
+        return json.loads(path.read_text(encoding="utf-8")) if path.exists() else {}
+    except json.JSONDecodeError:
+        return {}
+
+
+def _write_manifest(run_dir: Path, **fields: object) -> None:
+    """Update manifest.json (wall_s adds up over a run and its resumes)."""
+    path = run_dir / "manifest.json"
+    manifest = _read_manifest(run_dir)
     manifest.update(fields)
     tmp = path.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(manifest, indent=2) + "\n", encoding="utf-8")
@@ -254,10 +298,12 @@ def run_study(config: StudyConfig, settings: RunSettings) -> Path:
     pending = [p for p in range(config.participants)
                if not is_done(run_dir, p, per_participant)]
     started = time.time()
+    before = _read_manifest(run_dir)
     _write_manifest(run_dir, seed=config.seed, participants=config.participants,
                     versions=_versions(), backend=settings.backend, status="running",
-                    started=_stamp(started), workers=settings.worker_count())
-    finished_before = sum(_finished_trials(run_dir, p) for p in pending)
+                    started=before.get("started", _stamp(started)),
+                    workers=settings.worker_count())
+    finished_before = sum(_counts(run_dir, p)[0] for p in pending)  # kept on resume
     total = config.participants * per_participant
     bar = _progress(total, total - len(pending) * per_participant + finished_before,
                     settings.quiet)
@@ -271,7 +317,8 @@ def run_study(config: StudyConfig, settings: RunSettings) -> Path:
         bar.close()
     ended = time.time()
     if failures:
-        _write_manifest(run_dir, status="failed", ended=_stamp(ended))
+        _write_manifest(run_dir, status="failed", ended=_stamp(ended),
+                        wall_s=round(before.get("wall_s", 0.0) + ended - started, 3))
         for f in failures:
             if f.detail:
                 print(f.detail, file=sys.stderr)
@@ -283,22 +330,16 @@ def run_study(config: StudyConfig, settings: RunSettings) -> Path:
             f"{run_dir} --resume`")
     merge_parts(run_dir, config.participants)
     _write_manifest(run_dir, status="finished", ended=_stamp(ended),
-                    wall_s=round(ended - started, 3))
+                    wall_s=round(before.get("wall_s", 0.0) + ended - started, 3))
     return run_dir
 
 
 def _validate_driver(config: StudyConfig) -> None:
     import numpy as np
 
-    from drivers.registry import load_driver
+    from drivers.registry import make_driver
 
-    load_driver(config.driver.name)(dict(config.driver.params), np.random.default_rng(0))
-
-
-def _finished_trials(run_dir: Path, participant: int) -> int:
-    from moodcross.records import read_lines
-
-    return len(read_lines(part_paths(run_dir, participant)[0]))
+    make_driver(config.driver.name, dict(config.driver.params), np.random.default_rng(0))
 
 
 def _stamp(t: float) -> str:
@@ -325,13 +366,23 @@ def _progress(total: int, initial: int, quiet: bool):
 # -- the command line ------------------------------------------------------------------------
 
 def settings_from_cli(args) -> tuple[StudyConfig, RunSettings]:
-    config = load_config(args.config) if args.config else StudyConfig()
+    """The configuration the flags ask for: the --config file (or, resuming without one,
+    the run directory's recorded config.toml; else the defaults) with the flags on top."""
+    recorded = Path(args.out) / "config.toml" if args.out else None
+    if args.config:
+        config = load_config(args.config)
+    elif args.resume and recorded is not None and recorded.is_file():
+        config = load_config(recorded)
+    else:
+        config = StudyConfig()
     params: dict[str, str] = {}
     for item in args.driver_param:
         key, sep, value = item.partition("=")
         if not sep or not key.strip():
             raise ConfigError(f"--driver-param must be KEY=VALUE (got {item!r})")
-        params[key.strip()] = value.strip()
+        value = value.strip()
+        # a relative file (e.g. a replay CSV) means the same file from any working directory
+        params[key.strip()] = str(Path(value).resolve()) if Path(value).is_file() else value
     net = args.net
     if net is not None and Path(net).exists():
         net = str(Path(net).resolve())

@@ -16,13 +16,15 @@ from moodcross import seeds
 from moodcross.config import StudyConfig
 from moodcross.errors import MoodcrossError
 from moodcross.protocol import TrialPlan, participant_schedule
-from moodcross.records import PartWriter, Row, format_rows, read_lines, repair_parts
+from moodcross.records import PartWriter, Row, format_rows, repair_parts
 from sumo_net.env import ACTIONS, CrossingEnv, observation_scale
 from sumo_net.spec import NetworkSpec, load_network
 
 
 class Sink(Protocol):
-    def write_trial(self, trial_row: Row, decision_rows: list[Row]) -> None: ...
+    """Takes each finished trial's records; may return False for a trial it already had."""
+
+    def write_trial(self, trial_row: Row, decision_rows: list[Row]) -> bool | None: ...
 
 
 def study_network(config: StudyConfig) -> NetworkSpec:
@@ -89,12 +91,13 @@ def run_participant(config: StudyConfig, participant: int, sink: Sink,
     import torch
 
     torch.set_num_threads(1)  # bit-identical training needs one thread per process
-    spec = spec or study_network(config)
-    agent = LearnerPair(agent_config(config, spec),
-                        seed=seeds.int_seed(config.seed, participant, "agent-init"))
-    env = make_env(config, participant, spec)
     plan = None
+    env = None
     try:
+        spec = spec or study_network(config)
+        agent = LearnerPair(agent_config(config, spec),
+                            seed=seeds.int_seed(config.seed, participant, "agent-init"))
+        env = make_env(config, participant, spec)
         for plan in participant_schedule(config, participant):
             outcome, observations, actions, reward = run_trial(env, agent, config,
                                                                participant, plan)
@@ -104,15 +107,16 @@ def run_participant(config: StudyConfig, participant: int, sink: Sink,
             if config.agent.iterations > 0 and (plan.phase == "explore"
                                                 or config.train_during_exploitation):
                 agent.train()
-            sink.write_trial(outcome.trial_row, outcome.decision_rows)
-            if tick is not None:
+            new = sink.write_trial(outcome.trial_row, outcome.decision_rows)
+            if tick is not None and new is not False:
                 tick()
     except Exception as exc:
         where = f"participant {participant}" + (f", trial {plan.trial}" if plan else "")
         raise ParticipantFailed(f"{where}: {exc}", participant=participant,
                                 trial=plan.trial if plan else None) from exc
     finally:
-        env.close()
+        if env is not None:
+            env.close()
     return agent
 
 
@@ -132,22 +136,20 @@ class ResumingWriter:
 
     def __init__(self, run_dir: Path, participant: int) -> None:
         self.participant = participant
-        kept = repair_parts(run_dir, participant)
+        kept, decisions = repair_parts(run_dir, participant)
         self._kept_trials = kept
         last = int(kept[-1].split(",")[1]) if kept else 0
-        decisions = read_lines(run_dir / "parts" / f"p{participant:03d}.decisions.csv")
         self._kept_decisions: dict[int, list[str]] = {}
         for line in decisions:
             self._kept_decisions.setdefault(int(line.split(",")[1]), []).append(line)
         self._last_kept = last
         self._writer = PartWriter(run_dir, participant)
         self.n_trials = 0
-        self.n_decisions = 0
 
-    def write_trial(self, trial_row: Row, decision_rows: list[Row]) -> None:
+    def write_trial(self, trial_row: Row, decision_rows: list[Row]) -> bool:
+        """Append a new trial (True), or check one already on disk against it (False)."""
         trial = int(trial_row[1])  # type: ignore[call-overload]
         self.n_trials += 1
-        self.n_decisions += len(decision_rows)
         if trial <= self._last_kept:
             fresh = format_rows([trial_row]).rstrip("\n")
             kept = self._kept_trials[self.n_trials - 1]
@@ -157,8 +159,9 @@ class ResumingWriter:
                     f"participant {self.participant}, trial {trial}: the resumed run differs "
                     "from the recorded one; the run directory was written by another version "
                     "or configuration (start afresh with --force)")
-            return
+            return False
         self._writer.write_trial(trial_row, decision_rows)
+        return True
 
     def close(self) -> None:
         self._writer.close()

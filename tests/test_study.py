@@ -3,6 +3,7 @@ workers and participant counts, resume after kill -9, refusals, and the Ray back
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -105,9 +106,11 @@ def test_resume_after_kill_equals_an_uninterrupted_run(tmp_path: Path) -> None:
     proc.wait()
     kept = part.read_text().count("\n")
     assert 8 <= kept < 40 and not (out / "trials.csv").exists()
-    moodcross("run", "--config", str(config), "--out", str(out), "--quiet", "--no-report",
-              "--resume", "--workers", "1")
+    # as the failure message says: the run directory alone knows its configuration
+    moodcross("run", "--out", str(out), "--quiet", "--no-report", "--resume", "--workers", "1")
     assert tables(out) == tables(whole)
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["status"] == "finished" and manifest["wall_s"] > 0
 
 
 def test_resume_with_another_configuration_is_refused(tmp_path: Path) -> None:
@@ -129,6 +132,16 @@ def test_existing_run_directory_is_never_overwritten(tmp_path: Path) -> None:
     assert len(proc.stderr.strip().splitlines()) == 1 and tables(out) == before
     run(tmp_path, "run", config, "--force")
     assert tables(out) == before
+    unrelated = tmp_path / "notes"
+    unrelated.mkdir()
+    (unrelated / "thesis.tex").write_text("precious")
+    proc = moodcross("run", "--config", str(config), "--out", str(unrelated), "--force",
+                     "--quiet", check=False)
+    assert proc.returncode == 2 and "not a moodcross run directory" in proc.stderr
+    assert (unrelated / "thesis.tex").read_text() == "precious"
+    proc = moodcross("run", "--config", str(config), "--out", str(config), "--quiet",
+                     check=False)  # a file, not a directory
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
 
 
 @pytest.mark.parametrize(
