@@ -8,8 +8,8 @@ from typing import TYPE_CHECKING, Any
 import gymnasium as gym
 import numpy as np
 
-from drivers.base import Driver, Mood
-from drivers.registry import load_driver
+from drivers.base import Driver, DriverCommand, Mood
+from drivers.registry import load_driver, make_driver
 from sumo_net.errors import NetworkError
 from sumo_net.spec import NetworkSpec, load_network
 from sumo_net.world import Snapshot, World, WorldAlreadyOpen
@@ -22,6 +22,7 @@ FAST, SLOW, BRAKE = range(3)
 OBSERVATION = ("av_pos", "human_pos", "av_speed", "human_speed", "time", "av_done",
                "human_done", "crashed", "happy")
 BRAKE_WAIT = (3.0, 5.0)  # s, the paper's "randomized duration of 3-5 seconds"
+_PARKED = DriverCommand.forward(0.0)
 
 
 class CrossingEnv(gym.Env):
@@ -96,11 +97,13 @@ class CrossingEnv(gym.Env):
         self.spec_net = network if isinstance(network, NetworkSpec) else load_network(network)
         self.render_mode = render_mode
         self.music_aware = bool(music_aware)
-        self._factory = load_driver(driver)
+        load_driver(driver)  # an unknown driver fails here, not at the first reset
+        self._driver_name = driver
         self._driver_params = dict(driver_params or {})
         self._driver: Driver | None = None
         if driver_seed is not None:
-            self._driver = self._factory(self._driver_params, np.random.default_rng(driver_seed))
+            self._driver = make_driver(driver, self._driver_params,
+                                       np.random.default_rng(driver_seed))
         spec = self.spec_net
         self._speeds = (spec.fast_speed, spec.slow_speed, 0.0)
         self.action_space = gym.spaces.Discrete(3)
@@ -129,7 +132,7 @@ class CrossingEnv(gym.Env):
         # consume the generator alike: same seed, same episode.
         traits_rng, trial_rng = rng.spawn(2)
         if self._driver is None:
-            self._driver = self._factory(self._driver_params, traits_rng)
+            self._driver = make_driver(self._driver_name, self._driver_params, traits_rng)
         mood = (options or {}).get("mood")
         self.mood = Mood.parse(mood) if mood is not None else \
             (Mood.HAPPY if rng.random() < 0.5 else Mood.SAD)
@@ -157,7 +160,8 @@ class CrossingEnv(gym.Env):
         sums, steps = self._speed_sums, self._speed_steps
         point = None
         while point is None:
-            snap = world.step(driver.act(world.human_view()))
+            # once the human has finished, the world ignores its commands: skip the driver
+            snap = world.step(_PARKED if snap.human_done else driver.act(world.human_view()))
             if not snap.av_done:
                 sums[0] += snap.av_speed
                 steps[0] += 1

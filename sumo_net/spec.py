@@ -141,6 +141,8 @@ def load_network(
             raw = tomllib.loads(path.read_text(encoding="utf-8"))
         except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
             raise NetworkError(f"{path}: invalid TOML: {exc}") from None
+        except OSError as exc:
+            raise NetworkError(f"{path}: cannot read: {exc.strerror or exc}") from None
         if av_route:
             raw.setdefault("av", {})["route"] = list(av_route)
         if human_route:
@@ -156,8 +158,10 @@ def _build(path: Path, raw: Mapping[str, Any]) -> NetworkSpec:
     net_file = (path.parent / str(raw["net"])).resolve()
     route_file = (path.parent / str(raw["routes"])).resolve() if raw.get("routes") else None
     for f in (net_file, route_file):
-        if f is not None and not f.exists():
+        if f is not None and not f.is_file():
             raise NetworkError(f"{where}: file not found: {f}")
+    if route_file is not None:
+        _check_xml(route_file)
     step = _number(where, raw, "step_length", 0.1, low=1e-3, high=1.0)
     max_time = _number(where, raw, "max_trial_time", 60.0, low=1.0, high=3600.0)
     timeout_penalty = _number(where, raw, "timeout_penalty", 100.0, low=0.0, high=1e6)
@@ -226,6 +230,16 @@ def _vehicle(where: str, raw: Mapping[str, Any], which: str) -> VehicleSpec:
                          prefix=f"{which}.")
               for k in ("accel", "decel", "length", "width", "max_speed")}
     return VehicleSpec(route=tuple(route), **values)
+
+
+def _check_xml(path: Path) -> None:
+    """A background route file must at least be well-formed XML (SUMO reads the rest)."""
+    import xml.etree.ElementTree as ET
+
+    try:
+        ET.parse(path)
+    except ET.ParseError as exc:
+        raise NetworkError(f"{path.name}: not a readable route file: {exc}") from None
 
 
 def _read_net(net_file: Path) -> sumolib.net.Net:

@@ -191,7 +191,7 @@ class World:
             other_distance=snap.av_pos, other_speed=av.speed,
             route_length=hu.path.length, route_position=hu.arc,
             stopline_distance=self.spec.human_stopline - hu.conflict,
-            clear_distance=self._clear[0],
+            clear_distance=self._clear[1],
             other_crossed=av.done or snap.av_pos > self._clear[0], other_finished=av.done)
 
     def step(self, human: DriverCommand) -> Snapshot:
@@ -366,7 +366,8 @@ def _sumo_errors(spec: NetworkSpec) -> Iterator[None]:
         lines = [ln.strip() for ln in captured.read().decode(errors="replace").splitlines()]
         reasons = [ln.removeprefix("Error: ") for ln in lines if ln.startswith("Error:")]
         reason = "; ".join(reasons) or str(exc) or type(exc).__name__
-        raise NetworkError(f"{spec.net_file.name}: SUMO refused the network: {reason}") from None
+        files = spec.net_file.name + (f" + {spec.route_file.name}" if spec.route_file else "")
+        raise NetworkError(f"{files}: SUMO refused the network: {reason}") from None
     finally:
         os.dup2(saved, 2)
         os.close(saved)

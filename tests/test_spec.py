@@ -71,6 +71,7 @@ def test_check_net_command_prints_the_crossing() -> None:
          "never meet"),
         (["crossing.net.xml", "--av-route", "W2C,C2E"], "needs --av-route and --human-route"),
         (["no-such-network"], "unknown network"),
+        (["/tmp"], "cannot read"),
     ],
 )
 def test_check_net_errors_are_one_line(crossing, args, message) -> None:
@@ -127,6 +128,14 @@ def test_bad_spec_values(tmp_path: Path, extra: str, message: str) -> None:
     with pytest.raises(NetworkError, match=message) as info:
         load_network(spec)
     assert str(info.value).startswith("x.toml: ")
+
+
+def test_a_broken_background_route_file(tmp_path: Path) -> None:
+    net = write_net(tmp_path, CROSS_NODES.format(kind="priority"), CROSS_EDGES)
+    (tmp_path / "bg.rou.xml").write_text("<routes><vehicle id='a'></routes>")
+    spec = write_spec(tmp_path, net, AV, HUMAN, 'routes = "bg.rou.xml"')
+    with pytest.raises(NetworkError, match="bg.rou.xml: not a readable route file"):
+        load_network(spec)
 
 
 def test_spec_with_bad_vehicle_and_missing_net(tmp_path: Path) -> None:
