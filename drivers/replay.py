@@ -62,7 +62,7 @@ def read_recording(path: Path) -> Recording:
     """Parse and check a replay CSV; `DriverError` names the file and line of a problem."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8-sig")  # "-sig": a BOM (Excel) is no header
     except FileNotFoundError:
         raise DriverError(f"replay file {path}: not found") from None
     except (OSError, UnicodeDecodeError) as exc:

@@ -130,3 +130,9 @@ def test_time_step_must_match_the_simulation_step(tmp_path):
 def test_bad_parameter_name_is_refused():
     with pytest.raises(DriverError, match=r"unknown parameter 'fil' for driver 'replay'; did you"):
         make_replay_driver({"fil": "x.csv"}, np.random.default_rng(0))
+
+
+def test_a_file_saved_with_a_byte_order_mark_reads_like_any_other(tmp_path):
+    path = tmp_path / "excel.csv"
+    path.write_bytes(b"\xef\xbb\xbftime,speed\r\n0,2\r\n0.1,3\r\n")
+    assert read_recording(path).values == (2.0, 3.0)
