@@ -19,8 +19,9 @@ Counterbalancing, for participant p (0-based) with every factor "balanced":
   every cell cycles through the pool), and the cells start spread over the pool: the two
   model orders of one first mood ceil(S/2) apart, the two first moods ceil(S/4) apart. Then
   for any N, among the participants who hear the same pool in the same block (one first
-  mood), each song's count differs by at most one, and so within each cell; with the
-  default S = 4 the four cells start at offsets 0, 1, 2, 3 (a 4x4 Latin square).
+  mood), each song's count differs by at most one, and so within each cell; with S = 4
+  the four cells start at offsets 0, 1, 2, 3 (a 4x4 Latin square), with the default S = 8
+  at 0, 2, 4, 6.
 
 Everything depends only on the configuration and p, never on how many participants run.
 """

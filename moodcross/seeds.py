@@ -23,6 +23,13 @@ the table is append-only (a test pins it and one drawn value).
 "trial key" is `TrialPlan.seed_key` from moodcross.protocol. `subsample` is not tied to a
 participant; use `study_stream` / `study_int_seed` for it. The song order needs no stream:
 it is a fixed Latin-square rotation (moodcross.protocol).
+
+What the study draws today (moodcross.session): `driver-traits` for the participant's
+traits; `env` per trial, which seeds `CrossingEnv.reset` and so the mood, the BRAKE waits,
+the driver's per-trial noise and SUMO's --seed (all from the env's own generator, as
+gymnasium asks); `agent-init`, which seeds `LearnerPair` and so its initial weights, replay
+samples and random actions (three streams split inside av_agent). The other codes are
+reserved for callers that want those streams separately; they keep their numbers.
 """
 
 from __future__ import annotations
