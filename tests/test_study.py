@@ -255,3 +255,10 @@ def test_run_ends_with_the_report_of_its_real_records(tmp_path: Path) -> None:
     (report / "stats.json").unlink()
     moodcross("report", str(out))
     assert json.loads((report / "stats.json").read_text()) == stats
+
+
+def test_the_analysis_reads_the_columns_the_runner_writes() -> None:
+    from moodcross import analysis_load, records
+
+    assert tuple(analysis_load.TRIAL_COLUMNS) == records.TRIAL_COLUMNS
+    assert tuple(analysis_load.DECISION_COLUMNS) == records.DECISION_COLUMNS
