@@ -138,14 +138,18 @@ FIGURES = {
 }
 
 
-def _p(p: float | None) -> str:
+def format_p(p: float | None, small: str = ".2g") -> str:
+    """A p-value for people: 3 decimals, or `small` (scientific) format below 0.001."""
     if p is None:
         return "n/a"
-    return f"{p:.2g}" if p < 0.001 else f"{p:.3f}"
+    return format(p, small) if p < 0.001 else f"{p:.3f}"
 
 
-def _num(x: float | None, fmt: str = ".2f") -> str:
+def format_num(x: float | None, fmt: str = ".2f") -> str:
     return "n/a" if x is None else format(x, fmt)
+
+
+_p, _num = format_p, format_num  # short names for the many claim texts below
 
 
 def _pct(x: float | None) -> str:

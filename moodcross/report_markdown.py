@@ -8,25 +8,13 @@ from __future__ import annotations
 
 from typing import Any
 
-from moodcross.analysis_claims import ORDER
-from moodcross.report_style import FIGURE_FILES, LABELS
-
-PHASES, MOODS, MODELS, ACTIONS = (
-    ("explore", "unaware", "aware"),
-    ("happy", "sad"),
-    ("unaware", "aware"),
-    ("SLOW", "FAST", "BRAKE"),
-)
+from moodcross.analysis_claims import ORDER, format_p
+from moodcross.analysis_claims import format_num as fn
+from moodcross.report_style import ACTIONS, FIGURE_FILES, LABELS, MODELS, MOODS, PHASES
 
 
 def fp(p: float | None) -> str:
-    if p is None:
-        return "n/a"
-    return f"{p:.2e}" if p < 0.001 else f"{p:.3f}"
-
-
-def fn(x: float | None, fmt: str = ".2f") -> str:
-    return "n/a" if x is None else format(x, fmt)
+    return format_p(p, ".2e")
 
 
 def pct(x: float | None, fmt: str = ".1f") -> str:

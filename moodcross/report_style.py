@@ -15,6 +15,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 
+from moodcross.analysis_claims import format_p
+
 COLORS = {
     "explore": "#9e9e9e",
     "unaware": "#2a9d8f",
@@ -48,9 +50,7 @@ PHASES, MOODS, MODELS, ACTIONS = (
 
 
 def pval(p: float | None) -> str:
-    if p is None:
-        return "n/a"
-    return f"{p:.1e}" if p < 0.001 else f"{p:.3f}"
+    return format_p(p, ".1e")
 
 
 def new_figure(
