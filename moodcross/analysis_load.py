@@ -99,7 +99,9 @@ TRIAL_COLUMNS: dict[str, Parser] = {
     "av_time": _OPT_TIME,
     "human_time": _OPT_TIME,
     "crashed": _FLAG,
-    "timed_out": _FLAG,
+    "timed_out": _FLAG,  # either car unfinished at the limit
+    "av_timed_out": _FLAG,
+    "human_timed_out": _FLAG,
     "av_mean_speed": _OPT_REAL,  # speeds are signed: a reversing human has a negative speed
     "human_mean_speed": _OPT_REAL,
     "reward": _REAL,

@@ -106,6 +106,8 @@ def _trial(
         "human_time": round(human, 2) if not crashed and not timed_out else "",
         "crashed": int(crashed),
         "timed_out": int(timed_out),
+        "av_timed_out": int(timed_out),
+        "human_timed_out": int(timed_out),
         "av_mean_speed": round(ROUTE_M / duration * (0.8 if crashed else 1.0), 3),
         "human_mean_speed": round(ROUTE_M / human, 3),
         "reward": round(-elapsed - 100.0 * crashed, 2),

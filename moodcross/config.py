@@ -31,6 +31,7 @@ from moodcross.errors import ConfigError
 Scalar = str | int | float | bool
 FIRST_MOODS = ("balanced", "happy", "sad")
 FIRST_MODELS = ("balanced", "unaware", "aware")
+BRAKE_WAIT_FROM = ("stop", "command")
 TARGETS = ("mc", "td")
 BACKENDS = ("process", "ray")
 DEFAULT_CONFIG_FILE = Path(__file__).with_name("default_config.toml")  # the defaults, commented
@@ -165,6 +166,9 @@ class StudyConfig:
     train_during_exploitation: bool = True
     first_mood: str = "balanced"  # mood of block 1: balanced (counterbalanced), happy, sad
     first_model: str = "balanced"  # model of the first exploitation half: balanced|unaware|aware
+    #: when the 3-5 s wait after a BRAKE starts: "stop" (once the AV has stopped: the paper's
+    #: "after waiting") or "command" (at the BRAKE decision itself)
+    brake_wait_from: str = "stop"
     network: NetworkSettings = field(default_factory=NetworkSettings)
     driver: DriverSettings = field(default_factory=DriverSettings)
     agent: AgentSettings = field(default_factory=AgentSettings)
@@ -191,6 +195,7 @@ class StudyConfig:
         _check(self, "train_during_exploitation", bool)
         _check(self, "first_mood", str, choices=FIRST_MOODS)
         _check(self, "first_model", str, choices=FIRST_MODELS)
+        _check(self, "brake_wait_from", str, choices=BRAKE_WAIT_FROM)
         for name, cls in self.SECTIONS.items():
             if not isinstance(getattr(self, name), cls):
                 _fail(name, f"a {cls.__name__}", getattr(self, name))

@@ -43,7 +43,7 @@ def agent_config(config: StudyConfig, spec: NetworkSpec) -> AgentConfig:
 
 def make_env(config: StudyConfig, participant: int, spec: NetworkSpec) -> CrossingEnv:
     return CrossingEnv(spec, driver=config.driver.name, driver_params=dict(config.driver.params),
-                       music_aware=True,
+                       music_aware=True, brake_wait_from=config.brake_wait_from,
                        driver_seed=seeds.int_seed(config.seed, participant, "driver-traits"))
 
 
@@ -78,6 +78,7 @@ def run_trial(env: CrossingEnv, agent: LearnerPair, config: StudyConfig, partici
     s = info["summary"]
     trial_row = (participant, plan.trial, plan.block, plan.song, plan.mood, plan.phase,
                  s["av_time"], s["human_time"], s["crashed"], s["timed_out"],
+                 s["av_timed_out"], s["human_timed_out"],
                  float(s["av_mean_speed"]), float(s["human_mean_speed"]), float(s["reward"]),
                  len(rows))
     return (TrialOutcome(trial_row, rows), np.stack(observations),

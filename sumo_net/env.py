@@ -22,6 +22,9 @@ FAST, SLOW, BRAKE = range(3)
 OBSERVATION = ("av_pos", "human_pos", "av_speed", "human_speed", "time", "av_done",
                "human_done", "crashed", "happy")
 BRAKE_WAIT = (3.0, 5.0)  # s, the paper's "randomized duration of 3-5 seconds"
+# When the 3-5 s wait after a BRAKE starts: "stop" (once the AV has stopped, the paper's "after
+# waiting": docs/design.md) or "command" (from the BRAKE command itself).
+BRAKE_WAIT_FROM = ("stop", "command")
 _PARKED = DriverCommand.forward(0.0)
 
 
@@ -61,9 +64,10 @@ class CrossingEnv(gym.Env):
     ## Reward and episode end
     0 on every intermediate step; on the last, `-t - 100 * crashed` with `t` the AV's
     completion time (the elapsed time if it did not finish), so an episode's return is the
-    paper's reward `r = -t - crashed * 100`. A trial that reaches the spec's
-    `max_trial_time` unfinished (the paper's trials had no time limit) also loses the spec's
-    `timeout_penalty` (default 100: never crossing is as bad as a crash; 0 gives plain -t).
+    paper's reward `r = -t - crashed * 100`. When the AV itself has not finished by the
+    spec's `max_trial_time` (the paper's trials had no time limit) it also loses the spec's
+    `timeout_penalty` (default 100: never crossing is as bad as a crash; 0 gives plain -t);
+    a human still driving at the limit costs the AV nothing.
     `terminated` when both cars finished or they crashed; `truncated` at `max_trial_time`.
     The final `info["summary"]` holds the trial summary (completion times, crashed, timed
     out, mean speeds, each decision).
@@ -76,6 +80,8 @@ class CrossingEnv(gym.Env):
     - `driver_seed`: seeds the participant's traits; None draws it from the first reset's
       generator.
     - `render_mode`: None or "rgb_array" (a top-down image; no display needed).
+    - `brake_wait_from`: when the 3-5 s wait after a BRAKE starts: "stop" (once the AV
+      stands still; default) or "command" (at the BRAKE itself).
 
     `reset(options={"mood": "happy" | "sad"})` fixes the trial's music; absent, it is drawn.
     libsumo runs one simulation per process: use `vectorization_mode="async"` for vector envs.
@@ -91,7 +97,12 @@ class CrossingEnv(gym.Env):
         music_aware: bool = True,
         driver_seed: int | None = None,
         render_mode: str | None = None,
+        brake_wait_from: str = "stop",
     ) -> None:
+        if brake_wait_from not in BRAKE_WAIT_FROM:
+            raise NetworkError(f"brake_wait_from must be one of {', '.join(BRAKE_WAIT_FROM)} "
+                               f"(got {brake_wait_from!r})")
+        self.brake_wait_from = brake_wait_from
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise NetworkError(f"render_mode must be None or 'rgb_array' (got {render_mode!r})")
         self.spec_net = network if isinstance(network, NetworkSpec) else load_network(network)
@@ -156,7 +167,9 @@ class CrossingEnv(gym.Env):
         self._decisions.append({"point": self._point, "action": ACTIONS[action],
                                 "time": snap.time})
         world.set_av_target(self._speeds[action])
-        wait_until = None  # after a BRAKE: the time the next decision is due, once stopped
+        wait_until = None  # after a BRAKE: the time the next decision is due
+        if action == BRAKE and self.brake_wait_from == "command":
+            wait_until = snap.time + float(self.np_random.uniform(*BRAKE_WAIT))
         sums, steps = self._speed_sums, self._speed_steps
         point = None
         while point is None:
@@ -222,6 +235,8 @@ class CrossingEnv(gym.Env):
         av_time = self._world.av_finish_time
         human_time = self._world.human_finish_time
         t = av_time if av_time is not None else snap.time
+        # The AV's reward is its own: the human still driving at the limit costs it nothing.
+        av_timed_out = snap.timed_out and av_time is None
         sums, steps = self._speed_sums, self._speed_steps
         return {
             "mood": self.mood.value,
@@ -230,10 +245,12 @@ class CrossingEnv(gym.Env):
             "human_time": human_time,
             "crashed": bool(snap.crashed),
             "timed_out": bool(snap.timed_out),
+            "av_timed_out": bool(av_timed_out),
+            "human_timed_out": bool(snap.timed_out and human_time is None),
             "av_mean_speed": sums[0] / steps[0] if steps[0] else 0.0,
             "human_mean_speed": sums[1] / steps[1] if steps[1] else 0.0,
             "reward": -t - 100.0 * float(snap.crashed)
-            - self.spec_net.timeout_penalty * float(snap.timed_out),
+            - self.spec_net.timeout_penalty * float(av_timed_out),
             "decisions": list(self._decisions),
         }
 
