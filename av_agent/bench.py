@@ -1,8 +1,9 @@
 """Speed benchmark of the learner (``scripts/bench_agent.py`` is a thin wrapper around main).
 
-(a) microseconds per network gradient step of ``StackedTrainer``, (b) the same for the plain
-reference (``PlainPair``) from the same weights on the same batch, measured in alternating
-rounds so machine noise hits both alike, (c) their ratio, (d) the wall time of one
+(a) microseconds per network gradient step of ``LearnerPair.fit`` (the stacked trainer, and
+for the bootstrapping targets the target network's copies and targets), (b) the same for the
+plain reference (``PlainLearner``) from the same weights on the same batch, measured in
+alternating rounds so machine noise hits both alike, (c) their ratio, (d) the wall time of one
 participant's complete training: 192 trials of 3-5 decisions, each followed by ``train()``
 (100 iterations x 2 models on ~60-120 rows). A "network step" is one model's gradient step, so
 one iteration of the pair counts as two.
@@ -19,10 +20,9 @@ from collections.abc import Sequence
 import numpy as np
 import torch
 
-from av_agent.config import DEFAULT_OBS_SCALE, N_ACTIONS, AgentConfig
-from av_agent.fast import StackedTrainer
+from av_agent.config import DEFAULT_OBS_SCALE, N_ACTIONS, TARGETS, AgentConfig
 from av_agent.learner import LearnerPair
-from av_agent.reference import PlainPair
+from av_agent.reference import PlainLearner
 
 TRIALS_PER_PARTICIPANT = 192
 
@@ -44,36 +44,36 @@ def synthetic_trial(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, f
     return obs, rng.integers(0, N_ACTIONS, t_len), reward
 
 
-def step_times(rounds: int, steps: int, seed: int = 0) -> tuple[float, float]:
-    """Median us per network step (fast, plain) on one replay batch of a 96-trial memory."""
-    pair = LearnerPair(AgentConfig(), seed)
+def step_times(rounds: int, fits: int, target: str = "q",
+               seed: int = 0) -> tuple[float, float]:
+    """Median us per network step (fast, plain) of whole ``fit`` calls (100 iterations) on
+    one replay batch of a 96-trial memory."""
+    config = AgentConfig(target=target)
+    pair = LearnerPair(config, seed)
     rng = np.random.default_rng(seed)
     for _ in range(96):
         pair.add_trial(*synthetic_trial(rng))
-    batch = pair.memory.gather(pair.memory.sample(pair.replay_rng, pair.config.replay_trials))
-    fast = StackedTrainer(pair.trainer.flat.clone(), pair.config.hidden,
-                          pair.config.learning_rate)
-    fast.load(batch.obs, batch.actions)
-    fast.set_targets(torch.from_numpy(batch.mc_targets))
-    plain = PlainPair(pair.params, pair.config.learning_rate)
-    plain.load(batch.obs, batch.actions, batch.mc_targets)
+    batch = pair.memory.gather(pair.memory.sample(pair.replay_rng, config.replay_trials))
+    plain = PlainLearner(pair.params, config)
     fast_us: list[float] = []
     plain_us: list[float] = []
+    per_fit = config.iterations * 2  # 2 networks per iteration
     for _ in range(rounds):
-        for step, out, n in ((fast.step, fast_us, steps), (plain.step, plain_us, steps // 8)):
+        for fit, out, n in ((pair.fit, fast_us, fits), (plain.fit, plain_us, max(1, fits // 8))):
             start = time.perf_counter()
             for _ in range(n):
-                step()
-            out.append((time.perf_counter() - start) / n / 2 * 1e6)  # 2 networks per step
+                fit(batch)
+            out.append((time.perf_counter() - start) / n / per_fit * 1e6)
     return statistics.median(fast_us), statistics.median(plain_us)
 
 
-def participant_seconds(seed: int = 0, trials: int = TRIALS_PER_PARTICIPANT) -> float:
+def participant_seconds(seed: int = 0, trials: int = TRIALS_PER_PARTICIPANT,
+                        target: str = "q") -> float:
     """Wall time of add_trial + train() for ``trials`` synthetic trials from a fresh pair."""
     rng = np.random.default_rng(seed)
     data = [synthetic_trial(rng) for _ in range(trials)]
     start = time.perf_counter()
-    pair = LearnerPair(AgentConfig(obs_scale=DEFAULT_OBS_SCALE), seed)
+    pair = LearnerPair(AgentConfig(obs_scale=DEFAULT_OBS_SCALE, target=target), seed)
     for obs, actions, reward in data:
         pair.add_trial(obs, actions, reward)
         pair.train()
@@ -83,16 +83,19 @@ def participant_seconds(seed: int = 0, trials: int = TRIALS_PER_PARTICIPANT) -> 
 def main(argv: Sequence[str] | None = None) -> dict[str, float]:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer timing rounds (~3 s)")
+    parser.add_argument("--target", choices=TARGETS, default="q",
+                        help="regression target to time (default: q, the study's)")
     args = parser.parse_args(argv)
     # A benchmark process of its own: the figures are defined on one torch thread.
     torch.set_num_threads(1)
-    rounds, steps = (3, 400) if args.quick else (9, 2000)
-    fast_us, plain_us = step_times(rounds, steps)
-    train_s = participant_seconds()
-    result = {"us_per_step": round(fast_us, 2), "plain_us_per_step": round(plain_us, 2),
-              "speedup": round(plain_us / fast_us, 2), "participant_train_s": round(train_s, 3)}
-    print(f"torch {torch.__version__}, threads {torch.get_num_threads()}"
-          f"{', quick run' if args.quick else ''}")
+    rounds, fits = (3, 4) if args.quick else (9, 20)
+    fast_us, plain_us = step_times(rounds, fits, args.target)
+    train_s = participant_seconds(target=args.target)
+    result = {"target": args.target, "us_per_step": round(fast_us, 2),
+              "plain_us_per_step": round(plain_us, 2), "speedup": round(plain_us / fast_us, 2),
+              "participant_train_s": round(train_s, 3)}
+    print(f"torch {torch.__version__}, threads {torch.get_num_threads()}, target "
+          f"{args.target}{', quick run' if args.quick else ''}")
     print(f"(a) learner:          {fast_us:8.2f} us per network gradient step")
     print(f"(b) plain reference:  {plain_us:8.2f} us per network gradient step")
     print(f"(c) speed-up:         {plain_us / fast_us:8.2f} x")

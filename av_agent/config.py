@@ -29,11 +29,11 @@ OBS_SIZE = 9
 UNAWARE_INPUTS = 8
 N_ACTIONS = 3
 MODELS = ("unaware", "aware")
-TARGETS = ("mc", "td")
+TARGETS = ("q", "mc", "td")
 
-# The default crossing (sumo_net/networks/crossing): 160 m routes, 16 m/s top speed, 60 s
-# maximum trial. A swapped network passes its own values.
-DEFAULT_OBS_SCALE = (160.0, 160.0, 16.0, 16.0, 60.0, 1.0, 1.0, 1.0, 1.0)
+# The default crossing (sumo_net/networks/crossing): 160 m routes, 16 m/s top speed, 59 s
+# maximum trial (derived from its routes). A swapped network passes its own values.
+DEFAULT_OBS_SCALE = (160.0, 160.0, 16.0, 16.0, 59.0, 1.0, 1.0, 1.0, 1.0)
 
 
 class AgentError(ValueError):
@@ -61,10 +61,13 @@ class AgentConfig:
         and the mood-blind control came out significant (docs/agent.md, "Learning rate").
     replay_trials: trials drawn, uniformly with replacement, for each training call; paper 20.
     iterations: gradient steps per training call (one call after every trial); paper 100.
-    target: "mc" = the paper's Monte-Carlo target r_i = gamma^(T-i) * r_T;
-        "td" = standard one-step TD with a target network.
+    target: "q" = the paper's DQN update with the back-propagated reward as each
+        transition's reward, y_i = gamma^(T-i) * r_T + gamma * max Q'(s_{i+1}) (terminal 0);
+        "mc" = the Monte-Carlo target y_i = gamma^(T-i) * r_T;
+        "td" = standard one-step TD on the sparse reward (r_T at the last decision, else 0).
+        See av_agent.targets and docs/design.md.
     target_sync: gradient steps between copies of the online into the target network
-        ("td" only); the default copies once per training call.
+        ("q" and "td"); the default copies once per training call.
     obs_scale: 9 positive divisors applied to the raw observation (fixed, never running
         statistics): route lengths, max speed, max trial time, 1 for the flags.
     shared_init: the aware model starts as an exact copy of the unaware one plus a zero
@@ -78,7 +81,7 @@ class AgentConfig:
     learning_rate: float = 1e-3
     replay_trials: int = 20
     iterations: int = 100
-    target: str = "mc"
+    target: str = "q"
     target_sync: int = 100
     obs_scale: tuple[float, ...] = DEFAULT_OBS_SCALE
     shared_init: bool = True

@@ -33,7 +33,7 @@ from av_agent.network import (
     to_sequential,
     views,
 )
-from av_agent.targets import td_targets
+from av_agent.targets import td_targets, transition_rewards
 
 
 class LearnerPair:
@@ -54,7 +54,7 @@ class LearnerPair:
         self.trainer = StackedTrainer(init_flat(config.hidden, gen, config.shared_init),
                                       config.hidden, config.learning_rate)
         self.params: Params = self.trainer.p
-        self.target_flat = self.trainer.flat.clone()  # used by target="td" only
+        self.target_flat = self.trainer.flat.clone()  # used by targets "q" and "td"
         self.target_params: Params = views(self.target_flat, config.hidden)
         self._scale = torch.tensor(config.obs_scale, dtype=torch.float32)
         # For logging: each model's MSE at the last gradient step (unaware, aware), and the
@@ -92,13 +92,17 @@ class LearnerPair:
 
     def train(self) -> None:
         """The paper's replay: one sample of trials, ``iterations`` steps of both models."""
+        cfg = self.config
+        self.fit(self.memory.gather(self.memory.sample(self.replay_rng, cfg.replay_trials)))
+
+    def fit(self, batch: Batch) -> None:
+        """``iterations`` gradient steps of both models on ``batch``."""
         cfg, trainer = self.config, self.trainer
-        batch = self.memory.gather(self.memory.sample(self.replay_rng, cfg.replay_trials))
         trainer.load(batch.obs, batch.actions)
         if cfg.target == "mc":
             trainer.set_targets(torch.from_numpy(batch.mc_targets))
         for i in range(cfg.iterations):
-            if cfg.target == "td":
+            if cfg.target != "mc":  # "q" and "td" bootstrap from the target network
                 sync = trainer.steps % cfg.target_sync == 0
                 if sync:
                     self.target_flat.copy_(trainer.flat)
@@ -111,8 +115,8 @@ class LearnerPair:
     def _set_td_targets(self, batch: Batch) -> None:
         with torch.no_grad():
             next_q = self.trainer.q_of(self.target_params, torch.from_numpy(batch.next_obs))
-        y = td_targets(torch.from_numpy(batch.rewards), torch.from_numpy(batch.dones),
-                       next_q, self.config.gamma)
+        y = td_targets(torch.from_numpy(transition_rewards(batch, self.config.target)),
+                       torch.from_numpy(batch.dones), next_q, self.config.gamma)
         self.trainer.set_targets(y)
 
     # --- inspection and persistence -----------------------------------------------------

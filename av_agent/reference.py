@@ -8,12 +8,16 @@ parameters; the benchmark times both on identical data.
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import torch
 from torch import nn
 
-from av_agent.config import MODELS, UNAWARE_INPUTS
+from av_agent.config import MODELS, UNAWARE_INPUTS, AgentConfig
+from av_agent.memory import Batch
 from av_agent.network import Params, to_sequential
+from av_agent.targets import td_targets, transition_rewards
 
 
 class PlainPair:
@@ -49,3 +53,34 @@ class PlainPair:
         return {f"{model}.{key}": value.detach().clone()
                 for model, net in zip(MODELS, self.nets, strict=True)
                 for key, value in net.state_dict().items()}
+
+
+class PlainLearner:
+    """``LearnerPair.fit`` written the obvious way, for any target: a ``PlainPair``, and for
+    the bootstrapping targets deep-copied target networks on the same sync schedule."""
+
+    def __init__(self, params: Params, config: AgentConfig) -> None:
+        self.pair = PlainPair(params, config.learning_rate)
+        self.config = config
+        self.steps = 0
+        self.target_nets: list[nn.Sequential] = []
+
+    def fit(self, batch: Batch) -> None:
+        cfg, pair = self.config, self.pair
+        if cfg.target == "mc":
+            pair.load(batch.obs, batch.actions, batch.mc_targets)
+        for i in range(cfg.iterations):
+            if cfg.target != "mc":
+                sync = self.steps % cfg.target_sync == 0
+                if sync:
+                    self.target_nets = copy.deepcopy(pair.nets)
+                if sync or i == 0:
+                    x = torch.from_numpy(batch.next_obs)
+                    with torch.no_grad():
+                        next_q = torch.stack([self.target_nets[0](x[:, :UNAWARE_INPUTS]),
+                                              self.target_nets[1](x)])
+                    y = td_targets(torch.from_numpy(transition_rewards(batch, cfg.target)),
+                                   torch.from_numpy(batch.dones), next_q, cfg.gamma)
+                    pair.load(batch.obs, batch.actions, y.numpy())
+            pair.step()
+            self.steps += 1

@@ -1,9 +1,15 @@
-"""Regression targets for Q(s_i, a_i).
+"""Regression targets for Q(s_i, a_i): three readings of the paper's section III-D.
 
-Monte-Carlo (the paper's default, section III-D): "the discounted reward was back-propagated
-from the end of each episode (i.e. trial) to all the <s, a, s'> elements of an episode of
-length T, i.e., for the i-th <s, a, s'> tuple in the episode, r = gamma^(T-i) * r^T", with the
-episode reward r^T = -t - 100 * crashed. i counts decisions from 1, so the last decision is
+Q-learning on the back-propagated reward ("q", the default; docs/design.md argues it): the
+paper states DQN's update Q(s, a) = r + gamma * max_a' Q(s', a') over tuples <s, a, r, s'>,
+then fills each tuple's r: "the discounted reward was back-propagated from the end of each
+episode [...] for the i-th <s, a, s'> tuple in the episode, r = gamma^(T-i) * r^T". So
+y_i = gamma^(T-i) * r_T + gamma * max_a Q'(s_{i+1}, a), with Q' the periodically copied
+target network and the terminal state after the last decision valued 0 (y_T = r_T). An extra
+decision adds its own negative reward, where under "mc" it raises the earlier targets.
+
+Monte-Carlo ("mc"): the same sentence read as the regression target itself, y_i =
+gamma^(T-i) * r^T, with the episode reward r^T = -t - 100 * crashed. i counts decisions from 1, so the last decision is
 regressed on r^T itself and the first on gamma^(T-1) * r^T.
 
 TD (offered as a setting): the standard one-step target y_i = r_i + gamma * max_a Q'(s_{i+1}, a)
@@ -14,8 +20,13 @@ episode reward).
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 import torch
+
+if TYPE_CHECKING:
+    from av_agent.memory import Batch
 
 
 def mc_targets(length: int, reward: float, gamma: float) -> np.ndarray:
@@ -33,3 +44,9 @@ def td_targets(rewards: torch.Tensor, dones: torch.Tensor, next_q: torch.Tensor,
     """
     bootstrap = next_q.amax(dim=-1) * (~dones).to(next_q.dtype)
     return rewards + gamma * bootstrap
+
+
+def transition_rewards(batch: Batch, target: str) -> np.ndarray:
+    """Each transition's reward r_i in the bootstrapped update: the back-propagated
+    gamma^(T-i) * r_T for "q", the sparse r_T-at-the-end for "td"."""
+    return batch.mc_targets if target == "q" else batch.rewards

@@ -67,6 +67,8 @@ class DriverView:
     """True once the AV has cleared the conflict point (or finished its route)."""
     other_finished: bool
     """True once the AV has reached the end of its route."""
+    speed_limit: float
+    """Speed limit of the lane the car is on, m/s (what the road signs say)."""
 
 
 class CommandKind(enum.Enum):

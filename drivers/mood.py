@@ -12,6 +12,8 @@ is certain and a hard stop before the AV's path is still possible. Stopped past 
 line while the AV comes, it backs up a little. Having waited `max_wait` seconds it goes
 anyway (unless the AV stands in its path). docs/drivers.md has the full description.
 
+Its cruise speed is a share of the speed limit of the lane it is on, so the same participant
+drives plausibly on a 30 km/h and a 70 km/h road.
 The music shifts the traits (`drivers.traits`): under sad music the driver cruises slower,
 waits for a larger gap and hesitates longer; under happy music the reverse.
 """
@@ -26,7 +28,14 @@ import numpy as np
 
 from drivers.base import BRAKE, CommandKind, DriverCommand, DriverView, Mood
 from drivers.params import parse_params
-from drivers.traits import MoodParams, Traits, TrialTraits, draw_traits, trial_traits
+from drivers.traits import (
+    MIN_CRUISE,
+    MoodParams,
+    Traits,
+    TrialTraits,
+    draw_traits,
+    trial_traits,
+)
 
 _FORWARD = CommandKind.FORWARD
 
@@ -44,6 +53,8 @@ class MoodDriver:
         "mood_effect",
         "trial",
         "mood",
+        "_share",
+        "_limit",
         "_cruise",
         "_accel",
         "_gap",
@@ -77,10 +88,11 @@ class MoodDriver:
         self.trial: TrialTraits = trial_traits(
             self.traits, self.params, self.mood, rng, mood_effect=self.mood_effect
         )
-        self._cruise = self.trial.cruise_speed
+        self._share = self.trial.cruise_share
+        self._limit = -1.0  # the lane limit the cruise speed was last set for
+        self._cruise = 0.0
         self._gap = self.trial.accepted_gap
         self._hes = self.trial.hesitation
-        self._cruise_cmd = DriverCommand(_FORWARD, self._cruise)
         self._go: bool | None = None  # the decision acted on; None before the first step
         self._pending = False
         self._pending_since = 0.0
@@ -93,6 +105,11 @@ class MoodDriver:
 
     # ---------------------------------------------------------------- the step
     def act(self, view: DriverView) -> DriverCommand:
+        if view.speed_limit != self._limit:
+            # a person's speed is relative to the road's: the same share on every lane
+            self._limit = view.speed_limit
+            self._cruise = max(MIN_CRUISE, self._share * self._limit)
+            self._cruise_cmd = DriverCommand(_FORWARD, self._cruise)
         p = self.params
         t = view.time
         dt = view.dt

@@ -2,12 +2,12 @@
 
 A driver declares its parameters as a frozen dataclass whose fields are made with `param`
 (default, unit, allowed range, one-line doc). `parse_params` turns the user's mapping into
-that dataclass: values may arrive as strings (`--driver-param cruise_speed_mean=9`) and are
+that dataclass: values may arrive as strings (`--driver-param cruise_share_mean=0.6`) and are
 coerced to the field's type; an unknown key or an out-of-range value raises `DriverError`
 with the valid choices:
 
-    unknown parameter 'cruise_sped' for driver 'mood'; did you mean 'cruise_speed_mean'? ...
-    driver 'mood': 'cruise_speed_mean' must be in [2, 16] m/s (got 30)
+    unknown parameter 'cruise_sped' for driver 'mood'; did you mean 'cruise_share_mean'? ...
+    driver 'mood': 'cruise_share_mean' must be in [0.1, 0.96] x limit (got 30)
 
 Third-party drivers may use this module too; it depends on `drivers.base` only.
 """

@@ -38,6 +38,7 @@ class Crossing:
     decel: float = 6.0
     max_speed: float = 16.0
     max_time: float = 60.0
+    speed_limit: float = 16.67  # the shipped crossing's lanes
 
     @property
     def clear(self) -> float:
@@ -125,7 +126,7 @@ def run_trial(
         a_crossed = ax >= c.clear or a_done is not None
         view = DriverView(
             t, dt, hx, hv, ax, avv, c.human_route, hx - c.human_start, c.stopline,
-            c.clear, a_crossed, a_done is not None,
+            c.clear, a_crossed, a_done is not None, c.speed_limit,
         )  # fmt: skip
         cmd = driver.act(view)
         if record:

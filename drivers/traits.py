@@ -14,7 +14,7 @@ Three layers, each drawn from its own generator so that nothing else can leak in
 Mood shift for a participant with sensitivity s (0..1), k = +s under happy music, -s under
 sad music, k = 0 with the effect switched off (the `mood-blind` control):
 
-    cruise     = cruise_speed * (1 + mood_speed_effect * k)
+    cruise     = cruise_share * (1 + mood_speed_effect * k)
     gap        = accepted_gap * (1 - mood_gap_effect * k)
     hesitation = hesitation   * (1 - mood_hesitation_effect * k)
 """
@@ -29,8 +29,11 @@ import numpy as np
 from drivers.base import Mood
 from drivers.params import param
 
-MAX_CRUISE = 16.0
-"""Upper bound of a cruise speed, m/s (the human vType's max speed on the default network)."""
+MAX_CRUISE_SHARE = 0.96
+"""Upper bound of a cruise speed as a share of the lane's limit (16 m/s, the human vType's max
+speed, on the shipped crossing's 16.67 m/s lanes)."""
+MIN_CRUISE = 0.5
+"""Lower bound of a cruise speed, m/s."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -38,11 +41,15 @@ class MoodParams:
     """Parameters of the `mood` and `mood-blind` drivers (see docs/drivers.md for the table)."""
 
     # -- the population of participants (between-person spread) --
-    cruise_speed_mean: float = param(
-        12.0, unit="m/s", low=2, high=16, doc="mean neutral-mood cruise speed"
+    cruise_share_mean: float = param(
+        0.72,
+        unit="x limit",
+        low=0.1,
+        high=0.96,
+        doc="mean neutral-mood cruise speed, as a share of the lane's speed limit",
     )
-    cruise_speed_sd: float = param(
-        0.8, unit="m/s", low=0, high=5, doc="between-participant sd of the cruise speed"
+    cruise_share_sd: float = param(
+        0.048, unit="x limit", low=0, high=0.3, doc="between-participant sd of the cruise share"
     )
     accel_mean: float = param(
         2.3, unit="m/s^2", low=0.3, high=6, doc="mean rate at which a driver raises its speed"
@@ -179,8 +186,8 @@ class MoodParams:
 class Traits:
     """One participant's neutral-mood traits (SI units)."""
 
-    cruise_speed: float
-    """Preferred cruise speed, m/s."""
+    cruise_share: float
+    """Preferred cruise speed as a share of the lane's speed limit."""
     accel: float
     """Rate at which the driver raises its speed target, m/s^2."""
     accepted_gap: float
@@ -197,7 +204,7 @@ class Traits:
 class TrialTraits:
     """The traits in force for one trial: shifted by the music, with trial noise."""
 
-    cruise_speed: float
+    cruise_share: float  # of the lane's speed limit
     accepted_gap: float
     hesitation: float
 
@@ -214,8 +221,8 @@ def _lognormal(rng: np.random.Generator, mean: float, sd: float) -> float:
 def draw_traits(params: MoodParams, rng: np.random.Generator) -> Traits:
     """Draw one participant from the population (a fixed number of draws, in a fixed order)."""
     p = params
-    cruise = p.cruise_speed_mean + p.cruise_speed_sd * float(rng.standard_normal())
-    cruise = min(MAX_CRUISE, max(0.5 * p.cruise_speed_mean, cruise))
+    cruise = p.cruise_share_mean + p.cruise_share_sd * float(rng.standard_normal())
+    cruise = min(MAX_CRUISE_SHARE, max(0.5 * p.cruise_share_mean, cruise))
     accel = _lognormal(rng, p.accel_mean, p.accel_sd)
     gap = _lognormal(rng, p.gap_mean, p.gap_sd)
     hesitation = _lognormal(rng, p.hesitation_mean, p.hesitation_sd)
@@ -242,7 +249,7 @@ def shift(
     k = mood_sign(mood) * traits.sensitivity if mood_effect else 0.0
     p = params
     zs, zg, zh = (max(-3.0, min(3.0, v)) for v in z)
-    cruise = traits.cruise_speed * (1.0 + p.mood_speed_effect * k) * (1.0 + p.trial_speed_cv * zs)
+    cruise = traits.cruise_share * (1.0 + p.mood_speed_effect * k) * (1.0 + p.trial_speed_cv * zs)
     gap = (
         traits.accepted_gap * (1.0 - p.mood_gap_effect * k) * _lognormal_factor(p.trial_gap_cv, zg)
     )
@@ -251,7 +258,7 @@ def shift(
         * (1.0 - p.mood_hesitation_effect * k)
         * _lognormal_factor(p.trial_hesitation_cv, zh)
     )
-    return TrialTraits(min(MAX_CRUISE, max(0.5, cruise)), gap, hes)
+    return TrialTraits(min(MAX_CRUISE_SHARE, cruise), gap, hes)
 
 
 def trial_traits(

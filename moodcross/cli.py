@@ -106,7 +106,25 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+_ROUTE_FLAGS = ("--av-route", "--human-route")
+
+
+def _attach_route_values(argv: Sequence[str]) -> list[str]:
+    """`--av-route -h11,-h12` as `--av-route=-h11,-h12`: real SUMO edge IDs often start with
+    '-' (the reverse direction of an edge), which argparse would take for an option."""
+    out: list[str] = []
+    tokens = iter(argv)
+    for token in tokens:
+        if token in _ROUTE_FLAGS:
+            value = next(tokens, None)
+            out.append(token if value is None else f"{token}={value}")
+        else:
+            out.append(token)
+    return out
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    argv = _attach_route_values(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args))

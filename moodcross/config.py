@@ -32,7 +32,7 @@ Scalar = str | int | float | bool
 FIRST_MOODS = ("balanced", "happy", "sad")
 FIRST_MODELS = ("balanced", "unaware", "aware")
 BRAKE_WAIT_FROM = ("stop", "command")
-TARGETS = ("mc", "td")
+TARGETS = ("q", "mc", "td")
 BACKENDS = ("process", "ray")
 DEFAULT_CONFIG_FILE = Path(__file__).with_name("default_config.toml")  # the defaults, commented
 
@@ -127,10 +127,11 @@ class AgentSettings:
     learning_rate: float = 5e-4  # Adam step, (0, 1]; not given in the paper (docs/agent.md)
     replay_trials: int = 20  # whole trials resampled after each trial, >= 1; paper: 20
     iterations: int = 100  # training iterations on them after each trial, >= 0; paper: 100
-    #: regression target: "mc" fits Q(s_i, a_i) to gamma^(T-i) * r_T as the paper writes;
-    #: "td" fits r + gamma * max Q_target(s', .) with a target network
-    target: str = "mc"
-    target_sync: int = 100  # iterations between target-network syncs, >= 1; "td" only
+    #: regression target (docs/design.md): "q" fits Q(s_i, a_i) to the paper's DQN update
+    #: r_i + gamma * max Q_target(s_{i+1}, .) with the back-propagated r_i = gamma^(T-i) r_T;
+    #: "mc" fits it to gamma^(T-i) * r_T itself; "td" to the sparse-reward one-step target
+    target: str = "q"
+    target_sync: int = 100  # iterations between target-network syncs, >= 1; "q" and "td"
     shared_init: bool = True  # both models' initial weights from one seed
 
     def __post_init__(self) -> None:

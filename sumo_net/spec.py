@@ -19,6 +19,7 @@ from typing import Any
 import sumolib
 from sumolib.geomhelper import intersectsAtLengths2D, polyLength
 
+from sumo_net import timing
 from sumo_net.errors import NetworkError
 from sumo_net.netbuild import NETWORKS_DIR
 
@@ -45,6 +46,7 @@ class RoutePath:
     lanes: tuple[str, ...]
     offsets: tuple[float, ...]  # arc length at the start of each lane, m
     length: float  # arc length of the route's end, m
+    speeds: tuple[float, ...]  # each lane's speed limit, m/s
 
     def arc(self, lane_index: int, lane_pos: float) -> float:
         return self.offsets[lane_index] + lane_pos
@@ -80,29 +82,86 @@ class NetworkSpec:
     av_stopline: float  # arc of the AV's stop line (end of its approach lane)
     human_stopline: float
     tls: str | None  # traffic light at the junction, if any
+    junction_type: str  # SUMO's node type: priority, traffic_light, right_before_left, ...
+    av_zone: float  # arc where the AV's front enters the human route's lane
+    derived_max_trial_time: float  # the limit derived from the routes (sumo_net.timing)
 
     @property
     def decision_positions(self) -> tuple[float, float, float]:
-        """The AV's decision points as arcs: start, half-way to the stop line, the stop line."""
+        """The AV's decision points as arcs: start, half-way to the intersection point, and
+        the intersection point (the stop line, or earlier where a BRAKE from FAST still stops
+        before the conflict zone: sumo_net.timing)."""
         start = self.av.length
-        return start, (start + self.av_stopline) / 2.0, self.av_stopline
+        inter = timing.intersection_point(self.av_zone, self.av_stopline, self.fast_speed,
+                                          self.av.decel, self.step_length)
+        return start, (start + inter) / 2.0, inter
+
+    def brake_stop(self, arc: float, speed: float) -> float:
+        """Furthest arc the AV's front reaches when it BRAKEs at `arc` going `speed`."""
+        return arc + timing.brake_reach(speed, self.av.decel, self.step_length)
+
+    @property
+    def junction_control(self) -> str:
+        """What SUMO would enforce at the junction, and that our two cars ignore it."""
+        rule = (f"traffic light {self.tls}" if self.tls else
+                {"priority": "right of way by road priority",
+                 "priority_stop": "right of way by road priority, stop signs",
+                 "right_before_left": "right before left", "left_before_right":
+                 "left before right", "allway_stop": "all-way stop",
+                 "zipper": "zipper merge"}.get(self.junction_type, self.junction_type))
+        return (f"{self.junction_type} ({rule}): switched off for the AV and the human car, "
+                "which negotiate the crossing themselves, as in the paper (the 'sumo' driver "
+                "obeys it)")
+
+    @property
+    def warnings(self) -> tuple[str, ...]:
+        """Settings that will distort a study on this network (check-net prints them)."""
+        out = []
+        limit = min(self.av_path.speeds)
+        if self.fast_speed > limit + 1e-9:
+            out.append(f"FAST {self.fast_speed:g} m/s exceeds the AV route's speed limit "
+                       f"{limit:.2f} m/s")
+        if self.max_trial_time < self.derived_max_trial_time:
+            out.append(f"max_trial_time {self.max_trial_time:g} s is shorter than the "
+                       f"{self.derived_max_trial_time:g} s both cars may need at their slowest "
+                       "(sumo_net/timing.py): trials may time out")
+        return tuple(out)
 
     def describe(self) -> str:
-        start, mid, stop = self.decision_positions
+        start, mid, inter = self.decision_positions
+        c = self.av_conflict
+        points = []
+        for name, arc, speeds in (("start", start, ((0.0, "standing"),)),
+                                  ("mid", mid, ((self.fast_speed, "FAST"),
+                                                (self.slow_speed, "SLOW"))),
+                                  ("intersection", inter, ((self.fast_speed, "FAST"),
+                                                           (self.slow_speed, "SLOW")))):
+            stops = ", ".join(f"from {label} stops by {self.brake_stop(arc, v) - c:+.1f} m"
+                              for v, label in speeds)
+            points.append(f"  {name:<13}{arc:6.1f} m ({arc - c:+.1f} m to conflict); BRAKE "
+                          f"{stops}")
+        explicit = self.max_trial_time != self.derived_max_trial_time
         rows = [
             f"network      {self.name} ({self.net_file})",
-            f"junction     {self.junction}" + (f" (traffic light {self.tls})" if self.tls else ""),
-            f"conflict     x={self.conflict_xy[0]:.2f} y={self.conflict_xy[1]:.2f}",
+            f"junction     {self.junction}: {self.junction_control}",
+            f"conflict     x={self.conflict_xy[0]:.2f} y={self.conflict_xy[1]:.2f}; the AV "
+            f"enters the human's lane at {self.av_zone - c:+.1f} m",
             f"AV route     {','.join(self.av.route)}: {self.av_path.length:.1f} m, conflict at "
-            f"{self.av_conflict:.1f} m",
+            f"{c:.1f} m, stop line {self.av_stopline - c:+.1f} m, limit "
+            f"{min(self.av_path.speeds):.2f} m/s",
             f"human route  {','.join(self.human.route)}: {self.human_path.length:.1f} m, "
-            f"conflict at {self.human_conflict:.1f} m",
-            f"decisions    start {start:.1f} m, mid {mid:.1f} m, stopline {stop:.1f} m "
-            f"(signed to conflict: {start - self.av_conflict:.1f}, {mid - self.av_conflict:.1f}, "
-            f"{stop - self.av_conflict:.1f} m)",
+            f"conflict at {self.human_conflict:.1f} m, limit "
+            f"{min(self.human_path.speeds):.2f} m/s",
+            "decisions    (position along the AV route; BRAKE: furthest front position "
+            "relative to the conflict point)",
+            *points,
+            "  after_brake  3-5 s after a BRAKE",
             f"AV speeds    FAST {self.fast_speed:g} m/s, SLOW {self.slow_speed:g} m/s",
             f"timing       step {self.step_length:g} s, max trial {self.max_trial_time:g} s "
-            f"(timeout penalty {self.timeout_penalty:g})",
+            + (f"(set in the spec; derived: {self.derived_max_trial_time:g} s)" if explicit
+               else "(derived from the routes)")
+            + f", timeout penalty {self.timeout_penalty:g}",
+            *(f"warning      {w}" for w in self.warnings),
         ]
         return "\n".join(rows)
 
@@ -163,7 +222,6 @@ def _build(path: Path, raw: Mapping[str, Any]) -> NetworkSpec:
     if route_file is not None:
         _check_xml(route_file)
     step = _number(where, raw, "step_length", 0.1, low=1e-3, high=1.0)
-    max_time = _number(where, raw, "max_trial_time", 60.0, low=1.0, high=3600.0)
     timeout_penalty = _number(where, raw, "timeout_penalty", 100.0, low=0.0, high=1e6)
     fast = _number(where, raw, "fast_speed", 14.0, low=0.1, high=70.0)
     slow = _number(where, raw, "slow_speed", 7.0, low=0.1, high=70.0)
@@ -181,15 +239,27 @@ def _build(path: Path, raw: Mapping[str, Any]) -> NetworkSpec:
     av_path = _route_path(where, net, "av", av.route)
     human_path = _route_path(where, net, "human", human.route)
     geo = _conflict(where, net, av_path, human_path)
+    derived = timing.derived_max_trial_time(
+        av_length=av_path.length, human_length=human_path.length, slow=slow, fast=fast,
+        av_accel=av.accel, av_decel=av.decel, human_limit=min(min(human_path.speeds),
+                                                              human.max_speed),
+        human_accel=human.accel)
+    max_time = _number(where, raw, "max_trial_time", derived, low=1.0, high=3600.0)
     spec = NetworkSpec(
         name=path.stem.removesuffix(".net"), net_file=net_file, route_file=route_file,
         step_length=step, max_trial_time=max_time, timeout_penalty=timeout_penalty,
         fast_speed=fast, slow_speed=slow,
         av=av, human=human, av_path=av_path, human_path=human_path, **geo,
+        derived_max_trial_time=derived,
     )
-    if spec.decision_positions[1] >= spec.av_stopline or av.length >= spec.av_stopline:
-        raise NetworkError(f"{where}: the AV's approach to its stop line is too short "
-                           f"({spec.av_stopline:.1f} m for a {av.length} m car)")
+    start, _, inter = spec.decision_positions
+    if inter - start < 2.0 * step * fast:
+        raise NetworkError(
+            f"{where}: the AV's approach is too short to stop before the conflict zone from "
+            f"FAST: it starts {spec.av_zone - start:.1f} m before the human's lane and needs "
+            f"{timing.brake_reach(fast, av.decel, step) + timing.BRAKE_MARGIN:.1f} m to stop "
+            f"from {fast:g} m/s at {av.decel:g} m/s^2 (lower 'fast_speed' or lengthen the "
+            "approach)")
     return spec
 
 
@@ -275,7 +345,8 @@ def _route_path(where: str, net: sumolib.net.Net, who: str,
     for lane in lanes:
         offsets.append(arc)
         arc += lane.getLength()
-    return RoutePath(tuple(lane.getID() for lane in lanes), tuple(offsets), arc)
+    return RoutePath(tuple(lane.getID() for lane in lanes), tuple(offsets), arc,
+                     tuple(float(lane.getSpeed()) for lane in lanes))
 
 
 def _follow(net: sumolib.net.Net, start: Any, edges: list[Any]) -> list[Any]:
@@ -301,7 +372,8 @@ def _conflict(where: str, net: sumolib.net.Net, av: RoutePath,
               human: RoutePath) -> dict[str, Any]:
     """Find the one point where the two routes cross (or merge) from the lane geometry."""
     shared = [lane for lane in av.lanes if lane in human.lanes]
-    points: list[tuple[float, float, tuple[float, float]]] = []  # (av arc, human arc, xy)
+    # (av arc, human arc, xy, crossing angle, width of the human lane)
+    points: list[tuple[float, float, tuple[float, float], float, float]] = []
     for ia, a_id in enumerate(av.lanes):
         a = net.getLane(a_id)
         a_shape = a.getShape()
@@ -315,20 +387,23 @@ def _conflict(where: str, net: sumolib.net.Net, av: RoutePath,
             for d in intersectsAtLengths2D(a_shape, h_shape):
                 xy = sumolib.geomhelper.positionAtShapeOffset(a_shape, d)
                 dh = sumolib.geomhelper.polygonOffsetWithMinimumDistanceToPoint(xy, h_shape)
-                points.append((av.arc(ia, d * a_scale), human.arc(ih, dh * h_scale), tuple(xy)))
+                angle = _heading(a_shape, d) - _heading(h_shape, dh)
+                points.append((av.arc(ia, d * a_scale), human.arc(ih, dh * h_scale), tuple(xy),
+                               angle, h.getWidth()))
     if shared:
         first = shared[0]
         if av.lanes.index(first) == 0 or human.lanes.index(first) == 0:
             raise NetworkError(f"{where}: the routes share their first lane '{first}': "
                                "they diverge, they do not cross or merge")
         xy = tuple(net.getLane(first).getShape()[0])
-        merge = (av.offsets[av.lanes.index(first)], human.offsets[human.lanes.index(first)], xy)
+        merge = (av.offsets[av.lanes.index(first)], human.offsets[human.lanes.index(first)], xy,
+                 0.0, net.getLane(first).getWidth())
         points = [p for p in points if math.dist(p[2], xy) > _MERGE_TOLERANCE]
         if points:
             raise NetworkError(f"{where}: the routes both cross and merge; exactly one conflict "
                                "point is supported")
         points = [merge]
-    unique: list[tuple[float, float, tuple[float, float]]] = []
+    unique: list[tuple[float, float, tuple[float, float], float, float]] = []
     for p in sorted(points):
         if not unique or math.dist(unique[-1][2], p[2]) > _MERGE_TOLERANCE:
             unique.append(p)
@@ -338,7 +413,7 @@ def _conflict(where: str, net: sumolib.net.Net, av: RoutePath,
         where_xy = "; ".join(f"({p[2][0]:.1f}, {p[2][1]:.1f})" for p in unique)
         raise NetworkError(f"{where}: the routes meet at {len(unique)} points ({where_xy}); "
                            "exactly one conflict point is supported")
-    av_arc, human_arc, xy = unique[0]
+    av_arc, human_arc, xy, angle, human_width = unique[0]
     av_stop, node = _stopline(net, av, av_arc)
     human_stop, _ = _stopline(net, human, human_arc)
     kind = node.getType()
@@ -348,7 +423,16 @@ def _conflict(where: str, net: sumolib.net.Net, av: RoutePath,
     return {"junction": node.getID(), "conflict_xy": (float(xy[0]), float(xy[1])),
             "av_conflict": av_arc, "human_conflict": human_arc, "av_stopline": av_stop,
             "human_stopline": human_stop,
-            "tls": node.getTLSID() if kind.startswith("traffic_light") else None}
+            "tls": node.getTLSID() if kind.startswith("traffic_light") else None,
+            "junction_type": kind,
+            "av_zone": timing.zone_entry(av_arc, human_width, angle)}
+
+
+def _heading(shape: Sequence[tuple[float, float]], offset: float) -> float:
+    """Direction of a lane shape at `offset`, radians (sumolib gives None at its very end)."""
+    offset = min(max(offset, 0.0), max(polyLength(shape) - 1e-6, 0.0))
+    angle = sumolib.geomhelper.rotationAtShapeOffset(shape, offset)
+    return float(angle) if angle is not None else 0.0
 
 
 def _stopline(net: sumolib.net.Net, path: RoutePath, arc: float) -> tuple[float, Any]:

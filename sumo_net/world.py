@@ -58,12 +58,13 @@ class Snapshot(NamedTuple):
 class _Car:
     """Bookkeeping for one of our two cars; SUMO is asked only for lane, position and speed."""
 
-    __slots__ = ("vid", "vtype", "path", "conflict", "offsets", "arc", "speed", "done",
-                 "finish_time", "reversing", "mode", "last")
+    __slots__ = ("vid", "vtype", "path", "conflict", "offsets", "limits", "arc", "speed",
+                 "done", "finish_time", "reversing", "mode", "last", "lane")
 
     def __init__(self, vid: str, vtype: VehicleSpec, path, conflict: float) -> None:
         self.vid, self.vtype, self.path, self.conflict = vid, vtype, path, conflict
         self.offsets = dict(zip(path.lanes, path.offsets, strict=True))
+        self.limits = dict(zip(path.lanes, path.speeds, strict=True))
 
     def reset(self) -> None:
         self.arc = self.vtype.length
@@ -73,12 +74,13 @@ class _Car:
         self.reversing = False
         self.mode = _FREE_MODE
         self.last: object = None  # the last speed command sent, to skip repeats
+        self.lane = self.path.lanes[0]
 
     def read(self) -> None:
         vid = self.vid
         if not self.reversing:
-            self.arc = self.offsets[libsumo.vehicle.getLaneID(vid)] + \
-                libsumo.vehicle.getLanePosition(vid)
+            self.lane = libsumo.vehicle.getLaneID(vid)
+            self.arc = self.offsets[self.lane] + libsumo.vehicle.getLanePosition(vid)
             self.speed = libsumo.vehicle.getSpeed(vid)
 
     def set_speed(self, speed: float) -> None:
@@ -192,7 +194,8 @@ class World:
             route_length=hu.path.length, route_position=hu.arc,
             stopline_distance=self.spec.human_stopline - hu.conflict,
             clear_distance=self._clear[1],
-            other_crossed=av.done or snap.av_pos > self._clear[0], other_finished=av.done)
+            other_crossed=av.done or snap.av_pos > self._clear[0], other_finished=av.done,
+            speed_limit=hu.limits[hu.lane])
 
     def step(self, human: DriverCommand) -> Snapshot:
         """Apply the human's command, advance one simulation step, report the new state."""
@@ -282,6 +285,7 @@ class World:
             car.speed = -cmd.speed
             lane, pos = car.path.locate(car.arc)
             libsumo.vehicle.moveTo(car.vid, lane, pos)
+            car.lane = lane
             return
         car.reversing = False
         # A person shifts into reverse only once stopped: until then REVERSE brakes.

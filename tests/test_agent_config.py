@@ -10,7 +10,7 @@ from av_agent import DEFAULT_OBS_SCALE, AgentConfig, AgentError
 def test_defaults_are_the_papers() -> None:
     cfg = AgentConfig()
     assert (cfg.gamma, cfg.hidden, cfg.replay_trials, cfg.iterations) == (0.9, 32, 20, 100)
-    assert cfg.target == "mc" and cfg.shared_init is True
+    assert cfg.target == "q" and cfg.shared_init is True
     assert cfg.learning_rate == 1e-3
     assert cfg.obs_scale == DEFAULT_OBS_SCALE and len(cfg.obs_scale) == 9
 
@@ -24,7 +24,7 @@ def test_defaults_are_the_papers() -> None:
     ({"replay_trials": 2.5}, "'replay_trials' must be an integer >= 1 (got 2.5)"),
     ({"iterations": True}, "'iterations' must be an integer >= 1 (got True)"),
     ({"target_sync": 0}, "'target_sync' must be an integer >= 1 (got 0)"),
-    ({"target": "q"}, "unknown target 'q'; available: mc, td"),
+    ({"target": "x"}, "unknown target 'x'; available: q, mc, td"),
     ({"obs_scale": (1.0,) * 8}, "'obs_scale' must have 9 values (got 8)"),
     ({"obs_scale": (1.0,) * 8 + (0.0,)}, "'obs_scale[8]' must be finite and > 0 (got 0.0)"),
     ({"shared_init": 1}, "'shared_init' must be a bool (got 1)"),

@@ -8,7 +8,7 @@ from av_agent import AgentConfig, LearnerPair
 from av_agent.bench import synthetic_trial
 from av_agent.fast import StackedTrainer
 from av_agent.network import state_dict
-from av_agent.reference import PlainPair
+from av_agent.reference import PlainLearner, PlainPair
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
@@ -97,3 +97,22 @@ def test_flushing_tiny_adam_moments_changes_no_weight() -> None:
     (flushed, n_flushed), (kept, n_kept) = runs
     assert n_flushed == 0 and n_kept > 0  # the unflushed run really had denormal moments
     assert torch.equal(flushed, kept)
+
+
+@pytest.mark.parametrize("target", ["q", "td", "mc"])
+def test_fit_equals_the_plain_learner_after_50_steps(target: str) -> None:
+    # Target-network copies every 20 steps, so the 50 steps span three of them.
+    config = AgentConfig(target=target, iterations=25, target_sync=20, gamma=0.9)
+    pair = LearnerPair(config, 9)
+    rng = np.random.default_rng(9)
+    for _ in range(30):
+        pair.add_trial(*synthetic_trial(rng))
+    plain = PlainLearner(pair.params, config)
+    start = plain.pair.state_dict()
+    for _ in range(2):
+        batch = pair.memory.gather(pair.memory.sample(pair.replay_rng, 20))
+        pair.fit(batch)
+        plain.fit(batch)
+    assert pair.steps == plain.steps == 50
+    assert max_difference(pair.state_dict(), start) > 1e-3
+    assert max_difference(pair.state_dict(), plain.pair.state_dict()) < 1e-5

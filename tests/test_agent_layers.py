@@ -25,5 +25,7 @@ def test_benchmark_quick_run_prints_the_json_last(tmp_path) -> None:
     out = subprocess.run([sys.executable, str(ROOT / "scripts" / "bench_agent.py"), "--quick"],
                          capture_output=True, text=True, check=True, cwd=tmp_path).stdout
     result = json.loads(out.strip().splitlines()[-1])
-    assert set(result) == {"us_per_step", "plain_us_per_step", "speedup", "participant_train_s"}
+    assert set(result) == {"target", "us_per_step", "plain_us_per_step", "speedup",
+                           "participant_train_s"}
+    assert result["target"] == "q"
     assert result["speedup"] > 1.0 and result["participant_train_s"] > 0.0

@@ -38,7 +38,7 @@ def test_defaults_are_the_paper_protocol() -> None:
     assert c.exploit_trials == 96
     assert (c.agent.gamma, c.agent.hidden, c.agent.replay_trials, c.agent.iterations) == (
         0.9, 32, 20, 100)
-    assert c.agent.target == "mc" and c.train_during_exploitation and c.warmup_trials == 0
+    assert c.agent.target == "q" and c.train_during_exploitation and c.warmup_trials == 0
 
 
 def test_config_is_frozen_keyword_only_and_hashable() -> None:
@@ -102,7 +102,7 @@ def test_ints_given_for_floats_are_stored_as_floats() -> None:
     ("seed = -1", "'seed' must be >= 0 (got -1)"),
     ("train_during_exploitation = 1", "'train_during_exploitation' must be a boolean (got 1)"),
     ("first_mood = 'angry'", "'first_mood' must be one of balanced, happy, sad (got 'angry')"),
-    ("[agent]\ntarget = 'q'", "'agent.target' must be one of mc, td (got 'q')"),
+    ("[agent]\ntarget = 'x'", "'agent.target' must be one of q, mc, td (got 'x')"),
     ("[agent]\ngamma = 0", "'agent.gamma' must be in (0, 1] (got 0)"),
     ("[agent]\ngamma = 1.5", "'agent.gamma' must be in (0, 1] (got 1.5)"),
     ("[agent]\nlearning_rate = nan", "'agent.learning_rate' must be in (0, 1] (got nan)"),
@@ -169,7 +169,7 @@ def test_diff_configs_lists_each_difference() -> None:
     a = StudyConfig()
     b = apply_overrides(a, participants=4, agent_target="td", driver_params={"k": 1})
     assert diff_configs(a, b) == [
-        "participants: 22 -> 4", 'agent.target: "mc" -> "td"', "driver.params.k: (unset) -> 1"]
+        "participants: 22 -> 4", 'agent.target: "q" -> "td"', "driver.params.k: (unset) -> 1"]
     assert diff_configs(a, a) == []
     assert diff_configs(a, b, ignore={"participants", "driver.params.k"}) == [
         'agent.target: "mc" -> "td"']

@@ -19,7 +19,7 @@ P = MoodParams()
 def person(**changes) -> MoodDriver:
     """A mid-population participant (fully sensitive unless told otherwise)."""
     base = Traits(
-        cruise_speed=12.5,
+        cruise_share=0.75,
         accel=2.3,
         accepted_gap=2.0,
         hesitation=1.2,
@@ -29,8 +29,12 @@ def person(**changes) -> MoodDriver:
     return MoodDriver(dataclasses.replace(base, **changes), P)
 
 
-def view(t=0.0, x=-100.0, v=0.0, xo=-100.0, vo=0.0, crossed=False) -> DriverView:
-    return DriverView(t, 0.1, x, v, xo, vo, 160.0, x + 100.0, -7.0, 6.1, crossed, False)
+LIMIT = 16.67  # m/s, the shipped crossing's lanes
+
+
+def view(t=0.0, x=-100.0, v=0.0, xo=-100.0, vo=0.0, crossed=False,
+         limit=LIMIT) -> DriverView:
+    return DriverView(t, 0.1, x, v, xo, vo, 160.0, x + 100.0, -7.0, 6.1, crossed, False, limit)
 
 
 def test_same_seed_same_traits_and_different_seed_different_traits():
@@ -43,7 +47,7 @@ def test_same_seed_same_traits_and_different_seed_different_traits():
 
 def test_population_varies_and_stays_in_physical_ranges():
     ts = [draw_traits(P, np.random.default_rng(s)) for s in range(300)]
-    cruise = np.array([t.cruise_speed for t in ts])
+    cruise = np.array([t.cruise_share for t in ts]) * LIMIT
     sens = np.array([t.sensitivity for t in ts])
     assert 11.5 < cruise.mean() < 13.5 and cruise.std() > 0.6
     assert cruise.min() > 0 and cruise.max() <= 16
@@ -57,7 +61,7 @@ def test_sad_cruises_slower_waits_for_larger_gaps_and_hesitates_longer(seed):
     traits = draw_traits(P, np.random.default_rng(seed))
     z = tuple(np.random.default_rng(100 + seed).standard_normal(3))
     happy, sad = shift(traits, P, Mood.HAPPY, z=z), shift(traits, P, Mood.SAD, z=z)
-    assert sad.cruise_speed < happy.cruise_speed
+    assert sad.cruise_share < happy.cruise_share
     assert sad.accepted_gap > happy.accepted_gap
     assert sad.hesitation > happy.hesitation
 
@@ -65,7 +69,7 @@ def test_sad_cruises_slower_waits_for_larger_gaps_and_hesitates_longer(seed):
 def test_default_mood_effect_size_for_a_fully_sensitive_person():
     t = person().traits
     happy, sad = shift(t, P, Mood.HAPPY), shift(t, P, Mood.SAD)
-    assert 0.40 <= 1 - sad.cruise_speed / happy.cruise_speed <= 0.50
+    assert 0.40 <= 1 - sad.cruise_share / happy.cruise_share <= 0.50
     assert sad.accepted_gap / happy.accepted_gap >= 3
     assert sad.hesitation / happy.hesitation >= 2.5
 
@@ -96,8 +100,9 @@ def test_accelerates_towards_its_cruise_speed_at_its_own_rate():
     d.reset(mood=Mood.HAPPY, rng=np.random.default_rng(0))
     cmd = d.act(view(v=0.0))
     assert cmd.kind is CommandKind.FORWARD and cmd.speed == pytest.approx(0.2)
-    cmd = d.act(view(t=3.0, x=-90.0, v=d.trial.cruise_speed, xo=-100.0))
-    assert cmd.speed == pytest.approx(d.trial.cruise_speed)
+    cruise = d.trial.cruise_share * LIMIT
+    cmd = d.act(view(t=3.0, x=-90.0, v=cruise, xo=-100.0))
+    assert cmd.speed == pytest.approx(cruise)
 
 
 def test_yields_to_a_fast_approaching_av_and_goes_behind_it():

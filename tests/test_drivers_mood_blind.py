@@ -53,7 +53,7 @@ def test_music_cannot_leak_through_the_random_stream():
 def test_takes_the_mood_parameters_and_names_itself_in_errors():
     make_mood_blind_driver({"mood_speed_effect": "0.3"}, np.random.default_rng(0))
     try:
-        make_mood_blind_driver({"cruise_speed_mean": 99}, np.random.default_rng(0))
+        make_mood_blind_driver({"cruise_share_mean": 99}, np.random.default_rng(0))
     except Exception as exc:
         assert "driver 'mood-blind'" in str(exc)
     else:

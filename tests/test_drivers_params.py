@@ -41,7 +41,7 @@ def test_unknown_parameter_suggests_and_lists_valid_ones():
         "unknown parameter 'sped' for driver 'toy'; did you mean 'speed'? "
         "valid: speed, count, loud, file"
     )
-    with pytest.raises(DriverError, match=r"did you mean 'cruise_speed_mean'\? valid: "):
+    with pytest.raises(DriverError, match=r"did you mean 'cruise_share_mean'\? valid: "):
         make_mood_driver({"cruise_sped_mean": 9}, np.random.default_rng(0))
 
 
@@ -66,8 +66,8 @@ def test_bad_values_are_refused_with_the_rule(params, message):
 
 def test_mood_range_error_matches_the_project_template():
     with pytest.raises(DriverError) as err:
-        make_mood_driver({"cruise_speed_mean": "30"}, np.random.default_rng(0))
-    assert "'cruise_speed_mean' must be in [2, 16] m/s (got 30)" in str(err.value)
+        make_mood_driver({"cruise_share_mean": "30"}, np.random.default_rng(0))
+    assert "'cruise_share_mean' must be in [0.1, 0.96] x limit (got 30)" in str(err.value)
 
 
 def test_every_mood_parameter_has_a_unit_doc_range_and_a_row_in_the_docs():

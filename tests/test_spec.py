@@ -36,10 +36,16 @@ def test_default_crossing_geometry(crossing) -> None:
     # The AV drives along x at y = 98.4 and the human along y at x = 101.6 (netconvert's
     # offset): the crossing point is where those two lane centre lines meet.
     assert crossing.conflict_xy == pytest.approx((101.6, 98.4))
-    start, mid, stop = crossing.decision_positions
-    assert stop == pytest.approx(96.0)  # end of the AV's approach lane W2C_0
-    assert mid == pytest.approx((start + stop) / 2)
-    assert crossing.av_conflict - stop == pytest.approx(5.6)
+    start, mid, inter = crossing.decision_positions
+    assert crossing.av_stopline == pytest.approx(96.0)  # end of the AV's approach lane W2C_0
+    assert crossing.av_conflict - crossing.av_stopline == pytest.approx(5.6)
+    # The human's lane is 3.2 m wide: the AV enters it 1.6 m before the conflict point, and
+    # a BRAKE from FAST (14 m/s, 6 m/s^2) needs 1.4 m (one step) + 15.64 m (SUMO's Euler
+    # stop) + the 1 m margin before it.
+    assert crossing.av_conflict - crossing.av_zone == pytest.approx(1.6)
+    assert crossing.av_zone - inter == pytest.approx(1.0 + 1.4 + 15.64)
+    assert mid == pytest.approx((start + inter) / 2)
+    assert crossing.max_trial_time == crossing.derived_max_trial_time == 59.0
     assert crossing.human_conflict - crossing.human_stopline == pytest.approx(5.6)
     assert crossing.slow_speed < crossing.fast_speed
 
@@ -58,7 +64,11 @@ def test_check_net_command_prints_the_crossing() -> None:
     out = subprocess.run([sys.executable, "-m", "moodcross.cli", "check-net"],
                          capture_output=True, text=True, check=True).stdout
     assert "conflict     x=101.60 y=98.40" in out
-    assert "stopline 96.0 m" in out
+    assert "stop line -5.6 m" in out
+    assert "intersection   82.0 m (-19.6 m to conflict); BRAKE from FAST stops by -2.6 m" in out
+    assert "max trial 59 s (derived from the routes)" in out
+    assert "C: priority (right of way by road priority): switched off" in out
+    assert "warning" not in out
 
 
 @pytest.mark.parametrize(
