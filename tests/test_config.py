@@ -172,7 +172,7 @@ def test_diff_configs_lists_each_difference() -> None:
         "participants: 22 -> 4", 'agent.target: "q" -> "td"', "driver.params.k: (unset) -> 1"]
     assert diff_configs(a, a) == []
     assert diff_configs(a, b, ignore={"participants", "driver.params.k"}) == [
-        'agent.target: "mc" -> "td"']
+        'agent.target: "q" -> "td"']
     one = apply_overrides(a, driver_params={"k": 1})
     assert diff_configs(one, apply_overrides(a, driver_params={"k": True})) == [
         "driver.params.k: 1 -> true"]
