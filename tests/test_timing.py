@@ -1,0 +1,235 @@
+"""Issue 10 on real SUMO: the intersection decision point lets a BRAKE stop before the human's
+lane on any geometry, the derived trial limit lets the slowest cars finish, the AV's reward is
+its own, and the human driver sees and follows its lane's speed limit."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from drivers.base import BRAKE, DriverCommand
+from drivers.mood import make_mood_driver
+from moodcross.cli import _attach_route_values, build_parser
+from sumo_net import timing
+from sumo_net.env import CrossingEnv
+from sumo_net.spec import NetworkSpec, load_network
+from sumo_net.world import World
+from tests import nets
+from tests.conftest import write_net
+
+pytestmark = pytest.mark.usefixtures("no_world_left_open")
+
+
+@pytest.fixture(scope="module")
+def networks(tmp_path_factory) -> dict[str, NetworkSpec]:
+    folder = tmp_path_factory.mktemp("nets")
+    specs = {name: load_network(nets.build(folder, name)) for name in nets.NETWORKS}
+    return {"crossing": load_network(), **specs}
+
+
+class Parked:
+    """A driver that never moves off its start."""
+
+    def reset(self, *, mood, rng) -> None:
+        pass
+
+    def act(self, view) -> DriverCommand:
+        return BRAKE
+
+
+def parked(params, rng) -> Parked:
+    """Stays at the start (a human who never finishes)."""
+    return Parked()
+
+
+def brake_at(world: World, event: str, speed: float) -> tuple[float, float]:
+    """Drive the AV at `speed`, BRAKE at `event`; return (arc at the event, arc once stopped).
+    The human stays parked at its start."""
+    snap = world.reset(0)
+    world.set_av_target(speed)
+    while snap.event != event:
+        snap = world.step(BRAKE)
+        assert not snap.over
+    at = snap.av_pos + world.spec.av_conflict
+    world.set_av_target(0.0)
+    while snap.av_speed > 0.0:
+        snap = world.step(BRAKE)
+    return at, snap.av_pos + world.spec.av_conflict
+
+
+@pytest.mark.parametrize("name", ["crossing", *nets.NETWORKS])
+def test_a_brake_at_the_intersection_point_stops_before_the_human_lane(networks, name) -> None:
+    spec = networks[name]
+    start, mid, inter = spec.decision_positions
+    assert start < mid < inter <= spec.av_stopline < spec.av_zone < spec.av_conflict
+    with World(spec) as world:
+        for speed in (spec.fast_speed, spec.slow_speed):
+            at, stopped = brake_at(world, "stopline", speed)
+            assert inter <= at < inter + speed * spec.step_length + 1e-9
+            assert stopped <= spec.av_zone - timing.BRAKE_MARGIN + 1e-6, (name, speed)
+            assert stopped <= spec.brake_stop(inter, speed) + 1e-6  # check-net's figure holds
+            assert stopped > at  # it did drive on while braking
+
+
+def test_the_braking_point_lies_where_the_geometry_puts_it(networks) -> None:
+    # The minor road is one 3.2 m lane crossed at a right angle; the skewed one at a slant,
+    # so the AV meets the human's lane earlier along its own route.
+    crossing, skewed, major = networks["crossing"], networks["skewed"], networks["major_minor"]
+    assert crossing.av_conflict - crossing.av_zone == pytest.approx(1.6)
+    assert major.av_conflict - major.av_zone == pytest.approx(1.6, abs=0.05)
+    assert skewed.av_conflict - skewed.av_zone > 1.7
+    # FAST 19.44 m/s is not allowed on major_minor's default spec (14 m/s); a long approach at
+    # 50 km/h puts the point well before the stop line
+    long50 = networks["long50"]
+    assert long50.av_stopline - long50.decision_positions[2] > 10.0
+
+
+def test_the_derived_limit_lets_a_slow_av_and_the_slowest_driver_finish(networks) -> None:
+    spec = networks["long50"]
+    assert spec.max_trial_time == spec.derived_max_trial_time
+    slowest = timing.SLOWEST_LIMIT_SHARE * min(spec.human_path.speeds)
+    with World(spec) as world:
+        snap = world.reset(0)
+        world.set_av_target(spec.slow_speed)
+        human = DriverCommand.forward(slowest)
+        brake_until: float | None = None
+        while not snap.over:
+            snap = world.step(human)
+            if snap.event is not None:  # BRAKE at mid and at the intersection point
+                world.set_av_target(0.0)
+                brake_until = -1.0
+            elif brake_until == -1.0 and snap.av_speed == 0.0:
+                brake_until = snap.time + timing.BRAKE_WAIT[1]
+            elif brake_until is not None and brake_until > 0 and snap.time >= brake_until:
+                world.set_av_target(spec.slow_speed)
+                brake_until = None
+        assert snap.av_done and snap.human_done and not snap.timed_out and not snap.crashed
+
+
+def test_the_slowest_mood_participants_finish_within_the_derived_limit(networks) -> None:
+    # Sad music and the slowest of 2,000 drawn participants: still above the limit's floor.
+    shares = []
+    for seed in range(2000):
+        driver = make_mood_driver({}, np.random.default_rng(seed))
+        driver.reset(mood="sad", rng=np.random.default_rng(seed))
+        shares.append(driver.trial.cruise_share)
+    assert min(shares) > timing.SLOWEST_LIMIT_SHARE
+
+
+def test_check_net_warns_on_a_limit_too_short_and_on_fast_above_the_speed_limit(
+        tmp_path: Path) -> None:
+    spec = nets.build(tmp_path, "long50", "max_trial_time = 30.0")
+    spec.write_text(spec.read_text().replace("fast_speed = 13.0", "fast_speed = 15.0"))
+    out = subprocess.run([sys.executable, "-m", "moodcross.cli", "check-net", str(spec)],
+                         capture_output=True, text=True, check=True).stdout
+    assert "max trial 30 s (set in the spec; derived:" in out
+    assert "warning      max_trial_time 30 s is shorter than the" in out
+    assert "warning      FAST 15 m/s exceeds the AV route's speed limit 13.89 m/s" in out
+
+
+def test_a_human_unfinished_at_the_limit_costs_the_av_nothing(networks) -> None:
+    env = CrossingEnv(networks["crossing"], driver="tests.test_timing:parked")
+    try:
+        env.reset(seed=3, options={"mood": "happy"})
+        terminated = truncated = False
+        while not (terminated or truncated):
+            _, reward, terminated, truncated, info = env.step(0)  # FAST throughout
+    finally:
+        env.close()
+    s = info["summary"]
+    assert s["av_time"] is not None and s["human_time"] is None
+    assert s["timed_out"] and s["human_timed_out"] and not s["av_timed_out"]
+    assert reward == s["reward"] == pytest.approx(-s["av_time"])
+
+
+def test_an_av_unfinished_at_the_limit_loses_the_timeout_penalty(networks) -> None:
+    env = CrossingEnv(networks["crossing"], driver="tests.test_timing:parked")
+    try:
+        env.reset(seed=3)
+        terminated = truncated = False
+        while not (terminated or truncated):
+            _, reward, terminated, truncated, info = env.step(2)  # BRAKE until the limit
+    finally:
+        env.close()
+    s = info["summary"]
+    assert s["av_timed_out"] and s["human_timed_out"] and s["av_time"] is None
+    spec = networks["crossing"]
+    assert reward == pytest.approx(-spec.max_trial_time - spec.timeout_penalty, abs=0.11)
+
+
+def human_mean_speed(spec: NetworkSpec, seed: int) -> float:
+    """The mood driver's mean speed in one trial where the AV never moves."""
+    env = CrossingEnv(spec, driver="mood", driver_seed=seed)
+    try:
+        env.reset(seed=seed, options={"mood": "happy"})
+        assert env._world.human_view().speed_limit == spec.human_path.speeds[0]
+        terminated = truncated = False
+        while not (terminated or truncated):
+            _, _, terminated, truncated, info = env.step(2)
+    finally:
+        env.close()
+    return info["summary"]["human_mean_speed"]
+
+
+def test_the_mood_drivers_speed_follows_the_lane_limit(networks) -> None:
+    # The same participant (seed) on a 30 km/h minor road and a 50 km/h road: the cruise
+    # speed is the same share of each limit (the mean also holds the start from rest).
+    slow_road, fast_road = networks["major_minor"], networks["long50"]
+    assert min(slow_road.human_path.speeds) == pytest.approx(8.33)
+    for seed in (1, 2):
+        slow, fast = human_mean_speed(slow_road, seed), human_mean_speed(fast_road, seed)
+        assert slow < 8.33 and fast < 13.89
+        assert 0.45 < slow / 8.33 < 1.0 and 0.45 < fast / 13.89 < 1.0
+        assert abs(slow / 8.33 - fast / 13.89) < 0.12
+
+
+def test_the_driver_view_carries_the_lane_limit_and_the_driver_scales_with_it() -> None:
+    from drivers.base import Mood
+    from drivers.testing import Crossing, run_trial
+
+    driver = make_mood_driver({}, np.random.default_rng(4))
+    top = {}
+    for limit in (8.33, 16.67):
+        out = run_trial(driver, Mood.HAPPY, np.random.default_rng(5),
+                        crossing=Crossing(speed_limit=limit), record=True)
+        top[limit] = max(step[2] for step in out.trace)
+    share = driver.trial.cruise_share
+    assert top[8.33] == pytest.approx(share * 8.33, rel=1e-6)
+    assert top[16.67] == pytest.approx(min(share * 16.67, Crossing().max_speed), rel=1e-6)
+
+
+EDGE_NODES = """
+<node id="C" x="0" y="0" type="priority"/>
+<node id="W" x="-120" y="0"/> <node id="E" x="80" y="0"/>
+<node id="S" x="0" y="-120"/> <node id="N" x="0" y="80"/>
+"""
+EDGE_EDGES = """
+<edge id="-h11" from="W" to="C" priority="2"/> <edge id="-h12" from="C" to="E" priority="2"/>
+<edge id="-v1" from="S" to="C" priority="1"/> <edge id="-v2" from="C" to="N" priority="1"/>
+"""
+
+
+def test_route_values_starting_with_a_dash_parse_as_written(tmp_path: Path) -> None:
+    args = build_parser().parse_args(_attach_route_values(
+        ["run", "--net", "x.net.xml", "--av-route", "-h11,-h12", "--human-route", "-v1,-v2"]))
+    assert args.av_route == ["-h11", "-h12"] and args.human_route == ["-v1", "-v2"]
+    net = write_net(tmp_path, EDGE_NODES, EDGE_EDGES, name="dash")
+    out = subprocess.run([sys.executable, "-m", "moodcross.cli", "check-net", str(net),
+                          "--av-route", "-h11,-h12", "--human-route", "-v1,-v2"],
+                         capture_output=True, text=True, check=True).stdout
+    assert "AV route     -h11,-h12:" in out and "human route  -v1,-v2:" in out
+
+
+def test_check_net_says_when_signals_are_switched_off(tmp_path: Path) -> None:
+    nodes = EDGE_NODES.replace('type="priority"', 'type="traffic_light"')
+    net = write_net(tmp_path, nodes, EDGE_EDGES, name="tls")
+    spec = load_network(net, av_route=["-h11", "-h12"], human_route=["-v1", "-v2"])
+    assert spec.junction_control.startswith("traffic_light (traffic light C): switched off")
+    nodes = EDGE_NODES.replace('type="priority"', 'type="right_before_left"')
+    spec = load_network(write_net(tmp_path, nodes, EDGE_EDGES, name="rbl"),
+                        av_route=["-h11", "-h12"], human_route=["-v1", "-v2"])
+    assert spec.junction_control.startswith("right_before_left (right before left): switched")
