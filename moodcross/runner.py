@@ -291,7 +291,9 @@ def _run_ray(config: StudyConfig, pending: Sequence[int], run_dir: Path, setting
 
 def run_study(config: StudyConfig, settings: RunSettings) -> Path:
     """Run (or resume) the study; return the run directory with its final tables."""
-    study_network(config)  # a bad network fails here, in one line, before any worker starts
+    spec = study_network(config)  # a bad network fails here, in one line, before any worker
+    for warning in spec.warnings:
+        print(f"moodcross: warning: {spec.name}: {warning}", file=sys.stderr)
     _validate_driver(config)
     run_dir = prepare_run_dir(config, settings)
     per_participant = config.blocks * config.trials_per_block
@@ -302,7 +304,8 @@ def run_study(config: StudyConfig, settings: RunSettings) -> Path:
     _write_manifest(run_dir, seed=config.seed, participants=config.participants,
                     versions=_versions(), backend=settings.backend, status="running",
                     started=before.get("started", _stamp(started)),
-                    workers=settings.worker_count())
+                    workers=settings.worker_count(), junction_control=spec.junction_control,
+                    network_warnings=list(spec.warnings))
     finished_before = sum(_counts(run_dir, p)[0] for p in pending)  # kept on resume
     total = config.participants * per_participant
     bar = _progress(total, total - len(pending) * per_participant + finished_before,
