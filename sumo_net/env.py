@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
@@ -121,6 +121,14 @@ class CrossingEnv(gym.Env):
                 "vectorization_mode='async') or close the other env first") from None
         self._renderer: Renderer | None = None
         self._snap: Snapshot | None = None
+        self._step_listeners: list[Callable[[CrossingEnv, Snapshot], None]] = []
+
+    def add_step_listener(self, fn: Callable[[CrossingEnv, Snapshot], None]) -> None:
+        """Call `fn(env, snapshot)` after every simulation step (e.g. to pace and draw)."""
+        self._step_listeners.append(fn)
+
+    def remove_step_listener(self, fn: Callable[[CrossingEnv, Snapshot], None]) -> None:
+        self._step_listeners.remove(fn)
 
     # -- gymnasium API -----------------------------------------------------------------------
 
@@ -162,6 +170,8 @@ class CrossingEnv(gym.Env):
         while point is None:
             # once the human has finished, the world ignores its commands: skip the driver
             snap = world.step(_PARKED if snap.human_done else driver.act(world.human_view()))
+            for listener in self._step_listeners:
+                listener(self, snap)
             if not snap.av_done:
                 sums[0] += snap.av_speed
                 steps[0] += 1
