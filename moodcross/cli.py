@@ -103,6 +103,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     drivers = sub.add_parser("drivers", help="list the installed human-driver plugins")
     drivers.set_defaults(func=cmd_drivers)
+
+    from moodcross.play.cli import add_parser as add_play_parser  # pygame is imported lazily
+
+    add_play_parser(sub, _edges)
     return parser
 
 

@@ -119,12 +119,14 @@ def is_done(run_dir: Path, participant: int, expected_trials: int) -> bool:
             and marker.get("decisions") == len(read_lines(decisions)))
 
 
-def merge_parts(run_dir: Path, participants: int) -> None:
-    """Write the final trials.csv and decisions.csv from every participant's parts."""
+def merge_parts(run_dir: Path, participants: int | Iterable[int]) -> None:
+    """Write the final trials.csv and decisions.csv from the parts of participants
+    0..N-1 (or of the listed participants, e.g. the people recorded by `moodcross play`)."""
+    numbers = list(range(participants) if isinstance(participants, int) else participants)
     for index, (name, columns) in enumerate((("trials.csv", TRIAL_COLUMNS),
                                              ("decisions.csv", DECISION_COLUMNS))):
         chunks = [",".join(columns) + "\n"]
-        for p in range(participants):
+        for p in numbers:
             chunks.extend(line + "\n" for line in read_lines(part_paths(run_dir, p)[index]))
         _atomic_write(run_dir / name, "".join(chunks))
 

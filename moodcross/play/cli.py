@@ -1,0 +1,101 @@
+"""`moodcross play`: its flags, and turning them into a session."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from moodcross.config import ConfigError, apply_overrides
+from moodcross.errors import MoodcrossError
+from moodcross.play import require_pygame
+
+
+def add_parser(sub, edges) -> None:
+    """Register the `play` subcommand on the CLI's subparsers."""
+    play = sub.add_parser("play", help="run one person's session in real time (window, "
+                          "keyboard, music); pip install -e '.[play]'")
+    play.add_argument("--study", required=True, help="study directory (created on first use)")
+    play.add_argument("--participant", required=True, type=int,
+                      help="participant number (0-based, decides the counterbalancing)")
+    play.add_argument("--config", help="study settings (TOML), as for `moodcross run`")
+    play.add_argument("--seed", type=int, help="root seed of every random stream")
+    play.add_argument("--participants", type=int, help="planned study size")
+    play.add_argument("--net", help="network: a shipped name, a spec .toml or a .net.xml")
+    play.add_argument("--av-route", type=edges, help="AV edges (with a bare .net.xml)")
+    play.add_argument("--human-route", type=edges, help="human edges (with a bare .net.xml)")
+    play.add_argument("--driver-param", action="append", default=[], metavar="KEY=VALUE",
+                      help="a `human` driver parameter (top_speed, ...); repeatable")
+    play.add_argument("--warmup", type=int, metavar="N",
+                      help="unrecorded practice trials (default 10, ~3 minutes)")
+    play.add_argument("--music", type=Path, metavar="DIR",
+                      help="happy/ and sad/ folders of songs (default: generated placeholders)")
+    play.add_argument("--input", type=Path, metavar="FILE",
+                      help="scripted key timeline (time,key,event) instead of the keyboard")
+    play.add_argument("--speed", type=float, default=1.0, metavar="K",
+                      help="run K times faster than real time (only with --input)")
+    play.add_argument("--resume", action="store_true", help="continue an interrupted session")
+    play.set_defaults(func=play_from_cli)
+
+
+def play_from_cli(args: argparse.Namespace) -> int:
+    from moodcross.play.music import load_music
+    from moodcross.play.session import PlayOptions, PlaySession, SessionQuit
+    from moodcross.play.study import merge, note_session, prepare, study_config
+    from moodcross.session import study_network
+
+    if not args.speed > 0:
+        raise MoodcrossError(f"--speed must be > 0 (got {args.speed:g})")
+    if args.speed != 1.0 and args.input is None:
+        raise MoodcrossError("--speed needs --input: a person at the keyboard drives in real "
+                             "time")
+    study = Path(args.study)
+    config = study_config(study, args.config)
+    params: dict[str, str] = {}
+    for item in args.driver_param:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise ConfigError(f"--driver-param must be KEY=VALUE (got {item!r})")
+        if key.strip() == "input":
+            raise ConfigError("give a key timeline with --input FILE, not --driver-param input")
+        params[key.strip()] = value.strip()
+    net = args.net
+    if net is not None and Path(net).exists():
+        net = str(Path(net).resolve())
+    config = apply_overrides(
+        config, seed=args.seed, participants=args.participants, warmup_trials=args.warmup,
+        network_spec=net, network_av_route=tuple(args.av_route) if args.av_route else None,
+        network_human_route=tuple(args.human_route) if args.human_route else None,
+        driver_params=params or None)
+    spec = study_network(config)  # a bad network fails here, before any window opens
+    music = load_music(args.music, config.songs_per_mood)
+    require_pygame()
+    prepare(study, config, args.participant, args.resume)
+    options = PlayOptions(study=study, participant=args.participant, music=music,
+                          input=args.input, speed=args.speed, resume=args.resume)
+    note_session(study, args.participant, status="running", placeholder_music=music.placeholder,
+                 music=str(music.folder) if music.folder else "placeholder (not validated "
+                 "mood stimuli)")
+    session = PlaySession(config, spec, options)
+    status = "interrupted"
+    try:
+        recorded = session.run()
+        status = "finished"
+    except (SessionQuit, KeyboardInterrupt):
+        recorded = -1
+    finally:
+        session.close(status)
+        note_session(study, args.participant, status=status)
+    if status != "finished":
+        from moodcross.play.study import recorded_trials
+
+        kept = recorded_trials(study, args.participant)
+        print(f"moodcross play: paused after {kept} recorded trials; continue with "
+              f"`moodcross play --study {study} --participant {args.participant} --resume`",
+              file=sys.stderr)
+        return 3
+    done = merge(study, config)
+    print(f"participant {args.participant}: {recorded} trials recorded in {study} "
+          f"(participants recorded: {', '.join(map(str, done))}); `moodcross report {study}` "
+          "analyses them")
+    return 0

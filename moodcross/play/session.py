@@ -1,0 +1,339 @@
+"""One person's session of the protocol, in real time, into a study directory.
+
+The trial loop is the batch study's own: the schedule of `moodcross.protocol`, `run_trial`
+and the learner pair of `moodcross.session`, the part files of `moodcross.records` and the
+run-directory layout of `moodcross.runner`, so `moodcross report DIR` reads a play study
+like any run. What play adds: a step listener that draws and paces every simulation step
+(also after the person's car has finished), the `human` driver fed by the window or a key
+script, the block songs, the 3 s pauses (both models train in the one after each trial),
+and per trial the raw controls and trajectory in the `replay` driver's format.
+
+Study directory (besides the runner's config.toml, manifest.json, parts/, checkpoints/,
+trials.csv, decisions.csv): `controls/pNNN/tNNN.csv` and the session log `play/pNNN.json`
+(music, block songs, training and pacing per trial). While a session runs, the agent's state
+after the last recorded trial sits in `parts/pNNN.agent-<trial>.pt`, so `--resume` carries
+on exactly where an interrupted session stopped.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+from av_agent import LearnerPair
+from drivers.base import DriverView
+from drivers.human import InputSource, ScriptedKeys, attach
+from moodcross import seeds
+from moodcross.config import StudyConfig
+from moodcross.errors import MoodcrossError
+from moodcross.play.music import PLACEHOLDER_NOTE, MusicLibrary, MusicPlayer
+from moodcross.play.window import WARN, Hud, PlayWindow
+from moodcross.protocol import TrialPlan, participant_schedule
+from moodcross.records import (
+    PartWriter,
+    _atomic_write,
+    checkpoint_path,
+    mark_done,
+    part_paths,
+    read_lines,
+    repair_parts,
+)
+from moodcross.session import agent_config, make_env, run_trial
+from sumo_net.env import CrossingEnv
+from sumo_net.spec import NetworkSpec
+from sumo_net.world import Snapshot
+
+PAUSE_S = 3.0  # the paper's pause between trials and before each block
+CONTROL_COLUMNS = ("time", "position", "speed", "control", "keys")
+_BEHIND_S = 0.25  # this far behind the clock, pacing restarts from now instead of racing
+
+
+class SessionQuit(MoodcrossError):
+    """The person chose "save and quit" in the pause dialog."""
+
+
+@dataclass(frozen=True)
+class PlayOptions:
+    study: Path
+    participant: int
+    music: MusicLibrary
+    input: Path | None = None  # a key timeline; None: the keyboard / gamepad
+    speed: float = 1.0  # times real time (scripted input only)
+    resume: bool = False
+
+
+class Recorder:
+    """Wraps the input source: logs every step's position, speed, control and held keys."""
+
+    def __init__(self, inner: InputSource) -> None:
+        self.inner = inner
+        self.rows: list[tuple[float, float, float, str, str]] = []
+
+    def control(self, view: DriverView) -> str | None:
+        control = self.inner.control(view)
+        held: frozenset[str] = getattr(self.inner, "held", frozenset())
+        self.rows.append((view.time, view.route_position, view.own_speed, control or "none",
+                          "+".join(sorted(held))))
+        return control
+
+
+def agent_files(study: Path, participant: int) -> list[Path]:
+    return sorted((study / "parts").glob(f"p{participant:03d}.agent-*.pt*"))
+
+
+def _agent_file(study: Path, participant: int, trial: int) -> Path:
+    return study / "parts" / f"p{participant:03d}.agent-{trial}.pt"
+
+
+class PlaySession:
+    """Runs one participant's schedule with a window, music and live learning."""
+
+    def __init__(self, config: StudyConfig, spec: NetworkSpec, options: PlayOptions) -> None:
+        self.config, self.spec, self.opts = config, spec, options
+        self.p = options.participant
+        self.window = PlayWindow(spec)
+        self.player = MusicPlayer(options.music)
+        source: InputSource = ScriptedKeys(options.input) if options.input else self.window.keys
+        self.recorder = Recorder(source)
+        attach(self.recorder)
+        self.env: CrossingEnv = make_env(config, self.p, spec)
+        self.env.add_step_listener(self._on_step)
+        self.step_wall = spec.step_length / options.speed
+        self.hud = Hud(placeholder=options.music.placeholder)
+        self.snap: Snapshot | None = None
+        self._due: float | None = None
+        self._last: float | None = None
+        self.periods: list[float] = []
+        self.log_path = options.study / "play" / f"p{self.p:03d}.json"
+        self.log = _read_json(self.log_path) or {
+            "participant": self.p, "music": self._music_entry(), "blocks": {}, "trials": [],
+            "sittings": []}
+
+    def _music_entry(self) -> dict[str, Any]:
+        lib = self.opts.music
+        return {"folder": None if lib.folder is None else str(lib.folder),
+                "placeholder": lib.placeholder,
+                "note": PLACEHOLDER_NOTE if lib.placeholder else "files from --music"}
+
+    # -- pacing and drawing, every simulation step ----------------------------------------
+
+    def _on_step(self, env: CrossingEnv, snap: Snapshot) -> None:
+        self.snap = snap
+        if self._due is None:
+            self._due = time.perf_counter()
+        if self.window.poll():
+            self._pause()
+        if snap.crashed:
+            self.hud.message, self.hud.message_colour = "CRASH!", WARN
+        self.window.draw(snap, self.hud)
+        self._due += self.step_wall
+        delay = self._due - time.perf_counter()
+        if delay > 0:
+            time.sleep(delay)
+        elif delay < -_BEHIND_S:
+            self._due = time.perf_counter()
+        self.window.flip()
+        now = time.perf_counter()
+        if self._last is not None:
+            self.periods.append(now - self._last)
+        self._last = now
+
+    def _pause(self) -> None:
+        pg = self.window.pg
+        pg.mixer.pause()
+        if not self.window.ask_continue(self.hud, self.snap):
+            raise SessionQuit("paused and quit")
+        pg.mixer.unpause()
+        self._due = self._last = None  # the pause is no step period
+
+    def _wait(self, seconds: float, message: str, work: Callable[[], None] | None = None,
+              ) -> float:
+        """A pause of `seconds` (scaled by --speed) with a countdown; `work` (training) runs
+        at its start. Returns the time `work` took."""
+        start = time.perf_counter()
+        self.hud.message = message
+        self.window.draw(self.snap, self.hud)
+        self.window.flip()
+        if work is not None:
+            work()
+        worked = time.perf_counter() - start
+        end = start + seconds / self.opts.speed
+        while (left := end - time.perf_counter()) > 0:
+            if self.window.poll():
+                self._pause()
+                end = time.perf_counter() + left
+            self.hud.message = f"{message}  {left * self.opts.speed:.0f}" if message else ""
+            self.window.draw(self.snap, self.hud)
+            self.window.flip()
+            time.sleep(min(left, 0.05))
+        return worked
+
+    # -- the session -------------------------------------------------------------------------
+
+    def run(self) -> int:
+        """Play every trial not yet recorded; return the number of recorded trials."""
+        config, study, p = self.config, self.opts.study, self.p
+        kept, _ = repair_parts(study, p)
+        last = int(kept[-1].split(",")[1]) if kept else 0
+        agent = self._agent(last)
+        self.log["sittings"].append({"started": _stamp(), "resumed_after_trial": last,
+                                     "input": str(self.opts.input) if self.opts.input else
+                                     "keyboard/gamepad", "speed": self.opts.speed})
+        writer = PartWriter(study, p)
+        schedule = participant_schedule(config, p)
+        total = sum(1 for t in schedule if not t.warmup)
+        block = None
+        try:
+            for plan in schedule:
+                if (plan.warmup and last > 0) or (not plan.warmup and plan.trial <= last):
+                    continue  # practice only before the first recorded trial
+                if plan.block != block:
+                    block = plan.block
+                    self._start_block(plan)
+                outcome, observations, actions, reward = self._trial(plan, total, agent)
+                if plan.warmup:
+                    self._wait(PAUSE_S, "")
+                    continue
+
+                def record(plan=plan, outcome=outcome, observations=observations,
+                           actions=actions, reward=reward) -> None:
+                    self._record(agent, writer, plan, outcome, observations, actions, reward)
+
+                self._wait(PAUSE_S, "", record)
+                last = plan.trial
+        finally:
+            writer.close()
+        self._finish(agent)
+        return last
+
+    def _agent(self, last: int) -> LearnerPair:
+        study, p = self.opts.study, self.p
+        if last == 0:
+            for old in agent_files(study, p):
+                old.unlink()
+            return LearnerPair(agent_config(self.config, self.spec),
+                               seed=seeds.int_seed(self.config.seed, p, "agent-init"))
+        path = _agent_file(study, p, last)
+        tmp = path.with_name(path.name + ".tmp")
+        if not path.exists() and tmp.exists():
+            tmp.replace(path)  # written whole before the trial's records: it is trial `last`'s
+        if not path.exists():
+            raise MoodcrossError(f"{study}: participant {p} has {last} recorded trials but no "
+                                 f"agent state for trial {last} ({path.name}); cannot resume")
+        return LearnerPair.load(path)
+
+    def _start_block(self, plan: TrialPlan) -> None:
+        if plan.warmup:
+            self.player.stop()  # practice is silent: no song is heard before its block
+            self.hud.block, self.hud.music = "Practice (not recorded)", "no music"
+            self._wait(PAUSE_S, "Practice")
+            return
+        self.player.play(plan.song)
+        self.hud.block = f"Block {plan.block} of {self.config.blocks}"
+        self.hud.music = f"Music: {plan.mood}"
+        self.log["blocks"][str(plan.block)] = {"mood": plan.mood, "song": plan.song,
+                                               "file": self.opts.music.describe(plan.song)}
+        self._save_log()
+        self._wait(PAUSE_S, f"Block {plan.block}")
+
+    def _trial(self, plan: TrialPlan, total: int, agent: LearnerPair):
+        self.hud.trial = (f"Practice trial {plan.trial_in_block} of {self.config.warmup_trials}"
+                          if plan.warmup else f"Trial {plan.trial} of {total}")
+        self.hud.message = ""
+        self.recorder.rows = []
+        self.periods, self._due, self._last = [], None, None
+        result = run_trial(self.env, agent, self.config, self.p, plan)
+        outcome = result[0]
+        row = dict(zip(("av_time", "human_time", "crashed", "timed_out"), outcome.trial_row[6:10],
+                       strict=True))
+        self.hud.result = [f"Your time: {_seconds(row['human_time'])}",
+                           f"AV time:   {_seconds(row['av_time'])}"]
+        if row["crashed"]:
+            self.hud.message, self.hud.message_colour = "CRASH!", WARN
+            self.hud.result.insert(0, "The cars collided")
+        elif row["timed_out"]:
+            self.hud.result.insert(0, "Time is up")
+        return result
+
+    def _record(self, agent: LearnerPair, writer: PartWriter, plan: TrialPlan, outcome,
+                observations, actions, reward) -> None:
+        """After a recorded trial: controls file, training, then the records; the agent's
+        state is written whole before the records, so a kill at any moment can resume."""
+        study, p = self.opts.study, self.p
+        controls = study / "controls" / f"p{p:03d}" / f"t{plan.trial:03d}.csv"
+        controls.parent.mkdir(parents=True, exist_ok=True)
+        _atomic_write(controls, _controls_csv(self.recorder.rows))
+        agent.add_trial(observations, actions, reward)
+        started = time.perf_counter()
+        if self.config.agent.iterations > 0 and (plan.phase == "explore"
+                                                 or self.config.train_during_exploitation):
+            agent.train()
+        train_s = time.perf_counter() - started
+        path = _agent_file(study, p, plan.trial)
+        tmp = path.with_name(path.name + ".tmp")
+        agent.save(tmp)
+        writer.write_trial(outcome.trial_row, outcome.decision_rows)
+        tmp.replace(path)
+        for old in agent_files(study, p):
+            if old != path:
+                old.unlink()
+        periods = self.periods
+        self.log["trials"].append({
+            "trial": plan.trial, "block": plan.block, "train_s": round(train_s, 4),
+            "steps": len(periods) + 1,
+            "mean_step_s": round(sum(periods) / len(periods), 5) if periods else None,
+            "worst_step_s": round(max(periods), 5) if periods else None})
+        self._save_log()
+
+    def _finish(self, agent: LearnerPair) -> None:
+        study, p = self.opts.study, self.p
+        checkpoint = checkpoint_path(study, p)
+        checkpoint.parent.mkdir(parents=True, exist_ok=True)
+        agent.save(checkpoint)
+        trials, decisions, _ = part_paths(study, p)
+        mark_done(study, p, len(read_lines(trials)), len(read_lines(decisions)))
+        for old in agent_files(study, p):
+            old.unlink()
+        self.log["status"] = "finished"
+        self._save_log()
+
+    def _save_log(self) -> None:
+        self.log_path.parent.mkdir(parents=True, exist_ok=True)
+        _atomic_write(self.log_path, json.dumps(self.log, indent=2) + "\n")
+
+    def close(self, status: str | None = None) -> None:
+        if status is not None:
+            self.log["status"] = status
+            self._save_log()
+        attach(None)
+        self.env.close()
+        self.player.close()
+        self.window.close()
+
+
+def _controls_csv(rows) -> str:
+    lines = [",".join(CONTROL_COLUMNS)]
+    lines += [f"{t:.3f},{pos!r},{speed!r},{control},{keys}"
+              for t, pos, speed, control, keys in rows]
+    return "\n".join(lines) + "\n"
+
+
+def _seconds(value: object) -> str:
+    return "-" if value is None else f"{float(value):.1f} s"  # type: ignore[arg-type]
+
+
+def _stamp() -> str:
+    return datetime.now(tz=UTC).isoformat(timespec="seconds")
+
+
+def _read_json(path: Path) -> dict[str, Any] | None:
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (FileNotFoundError, json.JSONDecodeError):
+        return None
+
