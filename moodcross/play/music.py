@@ -148,7 +148,7 @@ class MusicPlayer:
     def stop(self) -> None:
         if self._sound is not None:
             self._sound.stop()
-            self._sound: Any = None
+            self._sound = None
         elif self.playing is not None:
             self.pg.mixer.music.stop()
         self.playing = None
