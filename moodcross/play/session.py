@@ -94,6 +94,9 @@ class PlaySession:
     """Runs one participant's schedule with a window, music and live learning."""
 
     def __init__(self, config: StudyConfig, spec: NetworkSpec, options: PlayOptions) -> None:
+        import torch
+
+        torch.set_num_threads(1)  # bit-identical training, as in the batch study's workers
         self.config, self.spec, self.opts = config, spec, options
         self.p = options.participant
         self.window = PlayWindow(spec)

@@ -69,6 +69,7 @@ class PlayWindow:
         self.scale = height / max(x1 - x0, y1 - y0)
         self.origin = (x0, y1)
         self.background = self._background()
+        self._panel_cache: tuple[tuple, object] | None = None
 
     # -- input -------------------------------------------------------------------------------
 
@@ -161,13 +162,21 @@ class PlayWindow:
             screen.blit(text, box)
 
     def _panel(self, snap: Snapshot | None, hud: Hud) -> None:
-        pg, x, y = self.pg, self.map_size + 18, 18
-        pg.draw.rect(self.screen, PANEL, (self.map_size, 0, self.screen.get_width(),
-                                          self.map_size))
+        # text rendering is the frame's main cost: redraw the panel only when it changes
+        speed = None if snap is None or snap.human_done else round(snap.human_speed * 3.6)
+        key = (hud.trial, hud.block, hud.music, hud.placeholder, tuple(hud.result), speed)
+        if self._panel_cache is None or self._panel_cache[0] != key:
+            self._panel_cache = key, self._render_panel(speed, hud)
+        self.screen.blit(self._panel_cache[1], (self.map_size, 0))
+
+    def _render_panel(self, speed: int | None, hud: Hud):
+        pg, x, y = self.pg, 18, 18
+        surface = pg.Surface((self.screen.get_width() - self.map_size, self.map_size))
+        surface.fill(PANEL)
 
         def line(text: str, font=self.font, colour=TEXT, gap: int = 6) -> None:
             nonlocal y
-            self.screen.blit(font.render(text, True, colour), (x, y))
+            surface.blit(font.render(text, True, colour), (x, y))
             y += font.get_linesize() + gap
 
         line("You drive the RED car", colour=HUMAN_RED)
@@ -182,12 +191,13 @@ class PlayWindow:
         for text in hud.result:
             line(text)
         y = self.map_size - 5 * (self.small.get_linesize() + 6) - 12
-        if snap is not None and not snap.human_done:
-            line(f"your speed {snap.human_speed * 3.6:5.1f} km/h", self.small, DIM)
+        if speed is not None:
+            line(f"your speed {speed} km/h", self.small, DIM)
         line("Controls:", self.small, DIM)
         for part in KEY_HELP.split(", "):
             line("  " + part, self.small, DIM, 2)
         line("  Esc = pause", self.small, DIM, 2)
+        return surface
 
     def flip(self) -> None:
         self.pg.display.flip()
