@@ -20,6 +20,7 @@ import csv
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -28,6 +29,8 @@ import numpy as np
 from drivers.base import BRAKE, DriverCommand, DriverError, DriverView, Mood
 from drivers.params import param, parse_params
 
+EXAMPLE_KEYS = Path(str(resources.files("drivers") / "data" / "example_keys.csv"))
+"""The shipped example timeline: accelerate, brake briefly before the crossing, go on."""
 CONTROLS = ("forward", "reverse", "brake")
 KEYS: dict[str, str] = {"up": "forward", "w": "forward", "down": "brake", "s": "brake",
                         "space": "brake", "r": "reverse"}

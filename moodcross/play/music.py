@@ -52,12 +52,13 @@ def load_music(folder: Path | None, songs_per_mood: int) -> MusicLibrary:
     folder = Path(folder)
     if not folder.is_dir():
         raise MoodcrossError(f"--music {folder}: not a folder")
+    for mood in MOODS:
+        if not (folder / mood).is_dir():
+            raise MoodcrossError(f"--music {folder}: no {mood}/ subfolder; expected happy/ and "
+                                 f"sad/ with audio files ({', '.join(AUDIO_SUFFIXES)})")
     pools: dict[str, tuple[Path, ...]] = {}
     for mood in MOODS:
         sub = folder / mood
-        if not sub.is_dir():
-            raise MoodcrossError(f"--music {folder}: no {mood}/ subfolder; expected happy/ and "
-                                 f"sad/ with audio files ({', '.join(AUDIO_SUFFIXES)})")
         files = tuple(sorted(p for p in sub.iterdir()
                              if p.is_file() and p.suffix.lower() in AUDIO_SUFFIXES))
         if len(files) < songs_per_mood:
@@ -83,33 +84,36 @@ def synthesise(song: str, seconds: float = 24.0, rate: int = RATE) -> np.ndarray
     tonic = (60 if happy else 57) + (k * 5) % 12 - 6  # MIDI note; k walks round the keys
     rng = np.random.default_rng([k, 1 if happy else 2])
     beat = 60.0 / bpm
-    n = int(seconds * rate)
-    t = np.arange(n) / rate
-    out = np.zeros(n)
+    out = np.zeros(int(seconds * rate))
     degree, start = 0, 0.0
     while start < seconds:  # melody: a bounded random walk over the scale
         degree = int(np.clip(degree + rng.integers(-2, 3), -3, 9))
         octave, step = divmod(degree, 7)
         note = tonic + 12 * (octave + 1) + scale[step]
         length = beat * (0.5 if happy and rng.random() < 0.5 else 1.0)
-        out += _tone(t, start, length, note, 0.25)
+        _add_tone(out, rate, start, length, note, 0.25)
         start += length
     for bar in range(int(seconds / (4 * beat)) + 1):  # chords: tonic / subdominant pattern
         root = (0, 3, 4, 0)[bar % 4] if happy else (0, 5, 3, 4)[bar % 4]
         for third in (0, 2, 4):
             octave, step = divmod(root + third, 7)
-            out += _tone(t, bar * 4 * beat, 4 * beat, tonic + 12 * octave + scale[step], 0.12)
+            _add_tone(out, rate, bar * 4 * beat, 4 * beat, tonic + 12 * octave + scale[step],
+                      0.12)
     out *= 0.6 / max(1e-9, float(np.abs(out).max()))
     mono = (out * 32767).astype(np.int16)
     return np.ascontiguousarray(np.stack([mono, mono], axis=1))
 
 
-def _tone(t: np.ndarray, start: float, length: float, note: int, gain: float) -> np.ndarray:
+def _add_tone(out: np.ndarray, rate: int, start: float, length: float, note: int,
+              gain: float) -> None:
+    """Add one note (sine, 20 ms attack, exponential decay) to `out` in place."""
+    i0, i1 = int(start * rate), min(len(out), int((start + length) * rate))
+    if i0 >= i1:
+        return
+    local = np.arange(i1 - i0) / rate
     freq = 440.0 * 2 ** ((note - 69) / 12)
-    local = t - start
-    env = np.where((local >= 0) & (local < length),
-                   np.minimum(1.0, local / 0.02) * np.exp(-2.5 * np.clip(local, 0, None)), 0.0)
-    return gain * env * np.sin(2 * np.pi * freq * t)
+    envelope = np.minimum(1.0, local / 0.02) * np.exp(-2.5 * local)
+    out[i0:i1] += gain * envelope * np.sin(2 * np.pi * freq * (local + start))
 
 
 class MusicPlayer:

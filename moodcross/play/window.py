@@ -70,6 +70,7 @@ class PlayWindow:
         self.origin = (x0, y1)
         self.background = self._background()
         self._panel_cache: tuple[tuple, object] | None = None
+        self._speed_y = 0
 
     # -- input -------------------------------------------------------------------------------
 
@@ -163,13 +164,15 @@ class PlayWindow:
 
     def _panel(self, snap: Snapshot | None, hud: Hud) -> None:
         # text rendering is the frame's main cost: redraw the panel only when it changes
-        speed = None if snap is None or snap.human_done else round(snap.human_speed * 3.6)
-        key = (hud.trial, hud.block, hud.music, hud.placeholder, tuple(hud.result), speed)
+        key = (hud.trial, hud.block, hud.music, hud.placeholder, tuple(hud.result))
         if self._panel_cache is None or self._panel_cache[0] != key:
-            self._panel_cache = key, self._render_panel(speed, hud)
+            self._panel_cache = key, self._render_panel(hud)
         self.screen.blit(self._panel_cache[1], (self.map_size, 0))
+        if snap is not None and not snap.human_done:
+            text = self.small.render(f"your speed {snap.human_speed * 3.6:.0f} km/h", True, DIM)
+            self.screen.blit(text, (self.map_size + 18, self._speed_y))
 
-    def _render_panel(self, speed: int | None, hud: Hud):
+    def _render_panel(self, hud: Hud):
         pg, x, y = self.pg, 18, 18
         surface = pg.Surface((self.screen.get_width() - self.map_size, self.map_size))
         surface.fill(PANEL)
@@ -191,8 +194,8 @@ class PlayWindow:
         for text in hud.result:
             line(text)
         y = self.map_size - 5 * (self.small.get_linesize() + 6) - 12
-        if speed is not None:
-            line(f"your speed {speed} km/h", self.small, DIM)
+        self._speed_y = y
+        y += self.small.get_linesize() + 6
         line("Controls:", self.small, DIM)
         for part in KEY_HELP.split(", "):
             line("  " + part, self.small, DIM, 2)
