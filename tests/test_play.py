@@ -295,3 +295,43 @@ def test_missing_pygame_gives_one_line_naming_the_extra(tmp_path):
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert done.returncode == 2
     assert done.stderr.count("\n") == 1 and "moodcross[play]" in done.stderr
+
+
+def test_a_crash_shows_a_clear_message(files, tmp_path, no_world_left_open):
+    """Both cars flat out from the start meet on the junction; the window says so."""
+    from moodcross.play.music import load_music
+    from moodcross.play.session import PlayOptions, PlaySession
+    from moodcross.play.study import prepare, study_config
+    from moodcross.play.window import WARN
+    from moodcross.session import study_network
+
+    keys = tmp_path / "flat_out.csv"
+    keys.write_text("time,key,event\n0,up,press\n")
+    study = tmp_path / "study"
+    config = study_config(study, str(files["config"]))
+    prepare(study, config, 0, resume=False)
+    session = PlaySession(config, study_network(config), PlayOptions(
+        study=study, participant=0, music=load_music(None, 1), input=keys, speed=100.0))
+    try:
+        session.env.reset(seed=0, options={"mood": "happy"})
+        done = False
+        while not done:
+            _, _, done, truncated, info = session.env.step(0)  # the AV goes FAST
+            done = done or truncated
+        assert info["summary"]["crashed"]
+        assert session.hud.message == "CRASH!"
+        screen = pygame.surfarray.array3d(session.window.screen)
+        centre = screen[220:420, 280:360]  # the message box over the map's middle
+        assert (np.abs(centre.astype(int) - WARN).sum(axis=2) < 40).any()
+    finally:
+        session.close()
+
+
+def test_bad_input_file_is_one_line_before_anything_starts(files, tmp_path, capsys):
+    bad = tmp_path / "keys.csv"
+    bad.write_text("time,key,event\n1,jump,press\n")
+    code = main(["play", "--study", str(tmp_path / "s"), "--participant", "0",
+                 "--input", str(bad)])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "unknown key 'jump'" in err
+    assert not (tmp_path / "s").exists()

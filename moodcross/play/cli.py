@@ -39,6 +39,7 @@ def add_parser(sub, edges) -> None:
 
 
 def play_from_cli(args: argparse.Namespace) -> int:
+    from drivers.human import ScriptedKeys
     from moodcross.play.music import load_music
     from moodcross.play.session import PlayOptions, PlaySession, SessionQuit
     from moodcross.play.study import merge, note_session, prepare, study_config
@@ -69,10 +70,12 @@ def play_from_cli(args: argparse.Namespace) -> int:
         driver_params=params or None)
     spec = study_network(config)  # a bad network fails here, before any window opens
     music = load_music(args.music, config.songs_per_mood)
+    if args.input is not None:
+        ScriptedKeys(args.input)  # a bad timeline fails in one line before anything starts
     require_pygame()
     prepare(study, config, args.participant, args.resume)
     options = PlayOptions(study=study, participant=args.participant, music=music,
-                          input=args.input, speed=args.speed, resume=args.resume)
+                          input=args.input, speed=args.speed)
     note_session(study, args.participant, status="running", placeholder_music=music.placeholder,
                  music=str(music.folder) if music.folder else "placeholder (not validated "
                  "mood stimuli)")

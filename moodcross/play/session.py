@@ -18,6 +18,7 @@ on exactly where an interrupted session stopped.
 from __future__ import annotations
 
 import json
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -32,7 +33,7 @@ from moodcross import seeds
 from moodcross.config import StudyConfig
 from moodcross.errors import MoodcrossError
 from moodcross.play.music import PLACEHOLDER_NOTE, MusicLibrary, MusicPlayer
-from moodcross.play.window import WARN, Hud, PlayWindow
+from moodcross.play.window import TEXT, WARN, Hud, PlayWindow
 from moodcross.protocol import TrialPlan, participant_schedule
 from moodcross.records import (
     PartWriter,
@@ -64,7 +65,6 @@ class PlayOptions:
     music: MusicLibrary
     input: Path | None = None  # a key timeline; None: the keyboard / gamepad
     speed: float = 1.0  # times real time (scripted input only)
-    resume: bool = False
 
 
 class Recorder:
@@ -148,33 +148,36 @@ class PlaySession:
 
     def _pause(self) -> None:
         pg = self.window.pg
-        pg.mixer.pause()
+        pg.mixer.pause()  # the song: a Sound (placeholder) or the music stream (a file)
+        pg.mixer.music.pause()
         if not self.window.ask_continue(self.hud, self.snap):
             raise SessionQuit("paused and quit")
         pg.mixer.unpause()
+        pg.mixer.music.unpause()
         self._due = self._last = None  # the pause is no step period
 
-    def _wait(self, seconds: float, message: str, work: Callable[[], None] | None = None,
-              ) -> float:
-        """A pause of `seconds` (scaled by --speed) with a countdown; `work` (training) runs
-        at its start. Returns the time `work` took."""
+    def _wait(self, seconds: float, message: str | None = None,
+              work: Callable[[], None] | None = None) -> None:
+        """A pause of `seconds` (scaled by --speed) with a countdown in the panel; `message`
+        (None keeps the current one, e.g. a crash) in the middle; `work` (training) runs at
+        its start and the pause waits for it."""
         start = time.perf_counter()
-        self.hud.message = message
+        if message is not None:
+            self.hud.message, self.hud.message_colour = message, TEXT
         self.window.draw(self.snap, self.hud)
         self.window.flip()
         if work is not None:
             work()
-        worked = time.perf_counter() - start
         end = start + seconds / self.opts.speed
         while (left := end - time.perf_counter()) > 0:
             if self.window.poll():
                 self._pause()
                 end = time.perf_counter() + left
-            self.hud.message = f"{message}  {left * self.opts.speed:.0f}" if message else ""
+            self.hud.countdown = f"next in {math.ceil(left * self.opts.speed)} s"
             self.window.draw(self.snap, self.hud)
             self.window.flip()
             time.sleep(min(left, 0.05))
-        return worked
+        self.hud.countdown = ""
 
     # -- the session -------------------------------------------------------------------------
 
@@ -200,14 +203,14 @@ class PlaySession:
                     self._start_block(plan)
                 outcome, observations, actions, reward = self._trial(plan, total, agent)
                 if plan.warmup:
-                    self._wait(PAUSE_S, "")
+                    self._wait(PAUSE_S)
                     continue
 
                 def record(plan=plan, outcome=outcome, observations=observations,
                            actions=actions, reward=reward) -> None:
                     self._record(agent, writer, plan, outcome, observations, actions, reward)
 
-                self._wait(PAUSE_S, "", record)
+                self._wait(PAUSE_S, work=record)
                 last = plan.trial
         finally:
             writer.close()

@@ -9,6 +9,7 @@ from pathlib import Path
 
 from drivers.base import DriverView
 from drivers.human import KEY_HELP, control_of
+from moodcross.errors import MoodcrossError
 from moodcross.play import require_pygame
 from moodcross.play.geometry import Point, Track
 from sumo_net.spec import NetworkSpec
@@ -31,6 +32,7 @@ class Hud:
     placeholder: bool = False
     result: list[str] = field(default_factory=list)
     message: str = ""
+    countdown: str = ""
     message_colour: tuple[int, int, int] = TEXT
 
 
@@ -57,7 +59,11 @@ class PlayWindow:
     def __init__(self, spec: NetworkSpec, height: int = 640, panel: int = 340) -> None:
         pg = self.pg = require_pygame()
         pg.init()
-        self.screen = pg.display.set_mode((height + panel, height))
+        try:
+            self.screen = pg.display.set_mode((height + panel, height))
+        except pg.error as exc:
+            raise MoodcrossError(f"cannot open the play window ({exc}); without a display "
+                                 "set SDL_VIDEODRIVER=dummy") from None
         pg.display.set_caption("moodcross play")
         self.spec, self.track, self.map_size = spec, Track(spec), height
         self.font = pg.font.Font(None, 26)
@@ -164,7 +170,8 @@ class PlayWindow:
 
     def _panel(self, snap: Snapshot | None, hud: Hud) -> None:
         # text rendering is the frame's main cost: redraw the panel only when it changes
-        key = (hud.trial, hud.block, hud.music, hud.placeholder, tuple(hud.result))
+        key = (hud.trial, hud.block, hud.music, hud.placeholder, tuple(hud.result),
+               hud.countdown)
         if self._panel_cache is None or self._panel_cache[0] != key:
             self._panel_cache = key, self._render_panel(hud)
         self.screen.blit(self._panel_cache[1], (self.map_size, 0))
@@ -193,6 +200,8 @@ class PlayWindow:
         y += 10
         for text in hud.result:
             line(text)
+        if hud.countdown:
+            line(hud.countdown, colour=DIM)
         y = self.map_size - 5 * (self.small.get_linesize() + 6) - 12
         self._speed_y = y
         y += self.small.get_linesize() + 6
