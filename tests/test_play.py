@@ -213,7 +213,7 @@ def test_killed_session_keeps_finished_trials_and_resumes(files):
         "1", "2", "3", "4"]
 
 
-def test_window_keys_pause_and_dialog(crossing):
+def test_window_keyboard_gamepad_pause_and_dialog(crossing):
     from moodcross.play.window import Hud, PlayWindow
 
     window = PlayWindow(crossing)
@@ -226,6 +226,15 @@ def test_window_keys_pause_and_dialog(crossing):
         assert window.poll() is False and window.keys.control(None) == "reverse"
         post(pygame.event.Event(pygame.KEYUP, key=pygame.K_r))
         post(pygame.event.Event(pygame.KEYUP, key=pygame.K_UP))
+        assert window.poll() is False and window.keys.control(None) is None
+        post(pygame.event.Event(pygame.JOYBUTTONDOWN, button=0, joy=0, instance_id=0))
+        assert window.poll() is False and window.keys.control(None) == "forward"
+        post(pygame.event.Event(pygame.JOYHATMOTION, value=(0, -1), hat=0, joy=0,
+                                instance_id=0))
+        assert window.poll() is False and window.keys.control(None) == "brake"
+        post(pygame.event.Event(pygame.JOYHATMOTION, value=(0, 0), hat=0, joy=0,
+                                instance_id=0))
+        post(pygame.event.Event(pygame.JOYBUTTONUP, button=0, joy=0, instance_id=0))
         assert window.poll() is False and window.keys.control(None) is None
         post(pygame.event.Event(pygame.KEYDOWN, key=pygame.K_ESCAPE))
         assert window.poll() is True

@@ -99,6 +99,15 @@ class PlaySession:
         torch.set_num_threads(1)  # bit-identical training, as in the batch study's workers
         self.config, self.spec, self.opts = config, spec, options
         self.p = options.participant
+        self.log_path = options.study / "play" / f"p{self.p:03d}.json"
+        self.log = _read_json(self.log_path) or {
+            "participant": self.p, "music": self._music_entry(), "blocks": {}, "trials": [],
+            "sittings": []}
+        if self.log["trials"] and self.log["music"] != self._music_entry():
+            raise MoodcrossError(
+                f"participant {self.p}'s session began with music "
+                f"{self.log['music']['folder'] or 'placeholders'}; resume it with the same "
+                "--music (or none, for the placeholders)")
         self.window = PlayWindow(spec)
         self.player = MusicPlayer(options.music)
         source: InputSource = ScriptedKeys(options.input) if options.input else self.window.keys
@@ -112,10 +121,6 @@ class PlaySession:
         self._due: float | None = None
         self._last: float | None = None
         self.periods: list[float] = []
-        self.log_path = options.study / "play" / f"p{self.p:03d}.json"
-        self.log = _read_json(self.log_path) or {
-            "participant": self.p, "music": self._music_entry(), "blocks": {}, "trials": [],
-            "sittings": []}
 
     def _music_entry(self) -> dict[str, Any]:
         lib = self.opts.music
