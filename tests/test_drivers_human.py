@@ -89,8 +89,11 @@ def test_scripted_drive_forward_brake_reverse_on_real_sumo(tmp_path: Path, no_wo
                     "release\n8.6,r,press\n9.6,r,release\n9.7,up,press\n")
     env = CrossingEnv(driver="human", driver_params={"input": str(keys)}, driver_seed=0)
     speeds: dict[float, float] = {}
-    env.add_step_listener(lambda e, snap: speeds.setdefault(round(snap.time, 1),
-                                                            snap.human_speed))
+
+    def log(env, snap) -> None:
+        speeds.setdefault(round(snap.time, 1), snap.human_speed)
+
+    env.add_step_listener(log)
     env.reset(seed=0, options={"mood": "sad"})
     done = False
     while not done:
