@@ -3,6 +3,7 @@ a scripted drive on real SUMO through the ordinary driver contract."""
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +16,13 @@ from sumo_net.env import CrossingEnv
 
 
 def view(t: float, speed: float = 5.0) -> DriverView:
-    return DriverView(t, 0.1, -50.0, speed, -60.0, 7.0, 160.0, 50.0, -7.0, 6.1, False, False)
+    values = dict(time=t, dt=0.1, own_distance=-50.0, own_speed=speed, other_distance=-60.0,
+                  other_speed=7.0, route_length=160.0, route_position=50.0,
+                  stopline_distance=-7.0, clear_distance=6.1, other_crossed=False,
+                  other_finished=False, speed_limit=14.0)
+    # by name, so the view fits DriverView with or without newer fields (speed_limit)
+    names = {f.name for f in dataclasses.fields(DriverView)}
+    return DriverView(**{k: v for k, v in values.items() if k in names})
 
 
 class Fixed:

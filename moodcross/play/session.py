@@ -36,6 +36,7 @@ from moodcross.play.music import PLACEHOLDER_NOTE, MusicLibrary, MusicPlayer
 from moodcross.play.window import TEXT, WARN, Hud, PlayWindow
 from moodcross.protocol import TrialPlan, participant_schedule
 from moodcross.records import (
+    TRIAL_COLUMNS,
     PartWriter,
     _atomic_write,
     checkpoint_path,
@@ -260,8 +261,8 @@ class PlaySession:
         self.periods, self._due, self._last = [], None, None
         result = run_trial(self.env, agent, self.config, self.p, plan)
         outcome = result[0]
-        row = dict(zip(("av_time", "human_time", "crashed", "timed_out"), outcome.trial_row[6:10],
-                       strict=True))
+        row = {name: outcome.trial_row[TRIAL_COLUMNS.index(name)]
+               for name in ("av_time", "human_time", "crashed", "timed_out")}
         self.hud.result = [f"Your time: {_seconds(row['human_time'])}",
                            f"AV time:   {_seconds(row['av_time'])}"]
         if row["crashed"]:
