@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 from moodcross.config import ConfigError, apply_overrides
@@ -11,7 +12,7 @@ from moodcross.errors import MoodcrossError
 from moodcross.play import require_pygame
 
 
-def add_parser(sub, edges) -> None:
+def add_parser(sub: argparse._SubParsersAction, edges: Callable[[str], list[str]]) -> None:
     """Register the `play` subcommand on the CLI's subparsers."""
     play = sub.add_parser("play", help="run one person's session in real time (window, "
                           "keyboard, music); pip install -e '.[play]'")
@@ -76,18 +77,21 @@ def play_from_cli(args: argparse.Namespace) -> int:
     prepare(study, config, args.participant, args.resume)
     options = PlayOptions(study=study, participant=args.participant, music=music,
                           input=args.input, speed=args.speed)
-    note_session(study, args.participant, status="running", placeholder_music=music.placeholder,
-                 music=str(music.folder) if music.folder else "placeholder (not validated "
-                 "mood stimuli)")
-    session = PlaySession(config, spec, options)
-    status = "interrupted"
+    session, status, recorded = None, "failed", 0
     try:
+        session = PlaySession(config, spec, options)  # window, audio, simulation
+        status = "interrupted"
+        note_session(study, args.participant, status="running",
+                     placeholder_music=music.placeholder,
+                     music=str(music.folder) if music.folder else "placeholder (not validated "
+                     "mood stimuli)")
         recorded = session.run()
         status = "finished"
     except (SessionQuit, KeyboardInterrupt):
-        recorded = -1
+        pass
     finally:
-        session.close(status)
+        if session is not None:
+            session.close(status)
         note_session(study, args.participant, status=status)
     if status != "finished":
         from moodcross.play.study import recorded_trials
