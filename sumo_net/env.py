@@ -2,30 +2,34 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import weakref
+from collections.abc import Callable, Mapping
 from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
+from gymnasium.error import ClosedEnvironmentError, InvalidAction, ResetNeeded
 
-from drivers.base import Driver, DriverCommand, Mood
-from drivers.registry import load_driver, make_driver
+from drivers.base import Mood
+from drivers.registry import load_driver
+from sumo_net.env_worker import RemoteTrial, open_trial
 from sumo_net.errors import NetworkError
-from sumo_net.spec import NetworkSpec, load_network
-from sumo_net.world import Snapshot, World, WorldAlreadyOpen
+from sumo_net.spec import NetworkSpec
+from sumo_net.trial import (ACTIONS, BRAKE, BRAKE_WAIT, BRAKE_WAIT_FROM, FAST, SLOW,
+                            check_brake_wait_from, network_spec)
+from sumo_net.world import Snapshot
 
 if TYPE_CHECKING:
-    from sumo_net.render import Renderer
+    from sumo_net.render import Renderer, Window
 
-ACTIONS = ("FAST", "SLOW", "BRAKE")
-FAST, SLOW, BRAKE = range(3)
+__all__ = ["ACTIONS", "BRAKE", "BRAKE_WAIT", "BRAKE_WAIT_FROM", "FAST", "OBSERVATION",
+           "REWARD_MODES", "SLOW", "CrossingEnv", "observation_scale"]
+
 OBSERVATION = ("av_pos", "human_pos", "av_speed", "human_speed", "time", "av_done",
                "human_done", "crashed", "happy")
-BRAKE_WAIT = (3.0, 5.0)  # s, the paper's "randomized duration of 3-5 seconds"
-# When the 3-5 s wait after a BRAKE starts: "stop" (once the AV has stopped, the paper's "after
-# waiting": docs/design.md) or "command" (from the BRAKE command itself).
-BRAKE_WAIT_FROM = ("stop", "command")
-_PARKED = DriverCommand.forward(0.0)
+REWARD_MODES = ("episodic", "dense")
+RESET_OPTIONS = ("mood",)
+StepListener = Callable[["CrossingEnv", Snapshot], None]
 
 
 class CrossingEnv(gym.Env):
@@ -40,6 +44,8 @@ class CrossingEnv(gym.Env):
     | 0      | FAST  | spec `fast_speed` (default 14 m/s) |
     | 1      | SLOW  | spec `slow_speed` (default 7 m/s) |
     | 2      | BRAKE | 0: brake at the AV's decel, wait 3-5 s (uniform) once stopped, decide again |
+    An action must be an integer 0-2 (a Python or numpy integer, or a 0-d integer array);
+    anything else (floats, bools, strings, NaN, other shapes) raises `InvalidAction`.
 
     ## Observation: `Box(float32)` of 9 values (8 with `music_aware=False`)
     | index | name        | unit | meaning |
@@ -59,35 +65,66 @@ class CrossingEnv(gym.Env):
     ## Decision points
     `start` (reset), `mid` (the AV passes half-way to its stop line), `stopline` (it reaches the
     stop line) and `after_brake` (the end of a BRAKE's wait). `info["point"]` names the point
-    of the returned observation.
+    of the returned observation ("end" on the last step).
 
     ## Reward and episode end
-    0 on every intermediate step; on the last, `-t - 100 * crashed` with `t` the AV's
-    completion time (the elapsed time if it did not finish), so an episode's return is the
-    paper's reward `r = -t - crashed * 100`. When the AV itself has not finished by the
+    An episode's return is the paper's reward `r = -t - 100 * crashed`, `t` the AV's completion
+    time (the elapsed time if it did not finish). When the AV itself has not finished by the
     spec's `max_trial_time` (the paper's trials had no time limit) it also loses the spec's
-    `timeout_penalty` (default 100: never crossing is as bad as a crash; 0 gives plain -t);
-    a human still driving at the limit costs the AV nothing.
-    `terminated` when both cars finished or they crashed; `truncated` at `max_trial_time`.
-    The final `info["summary"]` holds the trial summary (completion times, crashed, timed
-    out, mean speeds, each decision).
+    `timeout_penalty` (default 100: never crossing is as bad as a crash; 0 gives plain -t); a
+    human still driving at the limit costs the AV nothing. `reward_mode="episodic"` (the
+    paper's, default) pays it all on the last step, 0 before; `"dense"` pays minus the AV's
+    time each step took (and the crash and timeout penalties on the last step): the same
+    return, and an episode cut by a `TimeLimit` is no longer worth 0.
+    The episode `terminated` when both cars finished, they crashed, or the trial reached
+    `max_trial_time`: the time limit is part of the task (time is observed and the penalty
+    is in the reward), so it is never a truncation; `info["timed_out"]` says which. The last
+    `info["summary"]` holds the trial summary (completion times, crashed, timed out, mean
+    speeds, each decision).
+
+    ## The participant (the simulated human driver) and seeding
+    `reset(seed=s)` fully determines the episode, the participant included, on a fresh env and
+    on a used one alike. With `driver_seed` the participant (its traits) is fixed for the env's
+    lifetime (the study's case: one participant, many trials). Without it a new participant is
+    drawn from `s` on every seeded reset (and at the first reset); unseeded resets keep the
+    current participant and continue the env's generator.
+    `reset(options={"mood": "happy" | "sad"})` fixes the trial's music; absent, it is drawn.
+    Other option keys raise `ValueError`.
+
+    ## Where the simulation runs
+    libsumo holds one simulation per process. With `simulation="auto"` (default) the first
+    env of a process runs in-process (the fast path) and every further one in a worker
+    process of its own, behind this same API; `"local"` demands in-process (an error if one
+    is open), `"worker"` forces a worker. Closing or garbage-collecting an env frees its
+    simulation. Sync vector envs, SB3's `DummyVecEnv` and `EvalCallback` envs just work.
+
+    ## Rendering (`render_mode`)
+    `"rgb_array"`: `render()` returns the current frame; `"rgb_array_list"`: `render()` returns
+    every frame since the last call or reset, one per simulation step (`metadata["render_fps"]`
+    is the simulation's pace); `"human"`: a pygame window (`pip install 'moodcross[viz]'`)
+    updated every simulation step at that pace. Frames show the lanes, both cars with their
+    heading, the time, both speeds, the AV's last action and its decision point, the music
+    and a crash.
+
+    ## Step listeners
+    `add_step_listener(fn)`: `fn(env, snapshot)` is called after every simulation step (a
+    `sumo_net.world.Snapshot`); for a worker env, the step's snapshots are delivered in order
+    when the worker's decision returns, before `step` does.
 
     ## Arguments
     - `network`: a `NetworkSpec`, a shipped network name, a spec `.toml` path (default: the
       shipped crossing).
     - `driver`, `driver_params`: the human-driver plugin and its parameters (default `mood`).
     - `music_aware`: observe the music flag (9 values) or not (8).
-    - `driver_seed`: seeds the participant's traits; None draws it from the first reset's
-      generator.
-    - `render_mode`: None or "rgb_array" (a top-down image; no display needed).
+    - `driver_seed`: fixes the participant's traits (see above).
+    - `render_mode`: None, "rgb_array", "rgb_array_list" or "human".
     - `brake_wait_from`: when the 3-5 s wait after a BRAKE starts: "stop" (once the AV
       stands still; default) or "command" (at the BRAKE itself).
-
-    `reset(options={"mood": "happy" | "sad"})` fixes the trial's music; absent, it is drawn.
-    libsumo runs one simulation per process: use `vectorization_mode="async"` for vector envs.
+    - `reward_mode`: "episodic" (default) or "dense".
+    - `simulation`: "auto" (default), "local" or "worker".
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+    metadata = {"render_modes": ["human", "rgb_array", "rgb_array_list"], "render_fps": 10}
 
     def __init__(
         self,
@@ -98,132 +135,175 @@ class CrossingEnv(gym.Env):
         driver_seed: int | None = None,
         render_mode: str | None = None,
         brake_wait_from: str = "stop",
+        reward_mode: str = "episodic",
+        simulation: str = "auto",
     ) -> None:
-        if brake_wait_from not in BRAKE_WAIT_FROM:
-            raise NetworkError(f"brake_wait_from must be one of {', '.join(BRAKE_WAIT_FROM)} "
-                               f"(got {brake_wait_from!r})")
+        self._closed = True  # until the simulation is open: close() and __del__ are no-ops
+        check_brake_wait_from(brake_wait_from)
+        if reward_mode not in REWARD_MODES:
+            raise NetworkError(f"reward_mode must be one of {', '.join(REWARD_MODES)} "
+                               f"(got {reward_mode!r})")
+        modes = self.metadata["render_modes"]
+        if render_mode is not None and render_mode not in modes:
+            raise NetworkError(f"render_mode must be None or one of {', '.join(modes)} "
+                               f"(got {render_mode!r})")
+        if render_mode == "human":
+            from sumo_net.render import require_pygame
+
+            require_pygame()
+        load_driver(driver)  # an unknown driver fails here, before any simulation starts
+        self.spec_net = spec = network_spec(network)
         self.brake_wait_from = brake_wait_from
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise NetworkError(f"render_mode must be None or 'rgb_array' (got {render_mode!r})")
-        self.spec_net = network if isinstance(network, NetworkSpec) else load_network(network)
+        self.reward_mode = reward_mode
         self.render_mode = render_mode
         self.music_aware = bool(music_aware)
-        load_driver(driver)  # an unknown driver fails here, not at the first reset
-        self._driver_name = driver
-        self._driver_params = dict(driver_params or {})
-        self._driver: Driver | None = None
-        if driver_seed is not None:
-            self._driver = make_driver(driver, self._driver_params,
-                                       np.random.default_rng(driver_seed))
-        spec = self.spec_net
-        self._speeds = (spec.fast_speed, spec.slow_speed, 0.0)
+        # frames at the simulation's pace (RecordVideo and the window read this)
+        self.metadata = {**self.metadata, "render_fps": round(1.0 / spec.step_length)}
         self.action_space = gym.spaces.Discrete(3)
         low, high = _bounds(spec)
         n = 9 if self.music_aware else 8
         self._box = gym.spaces.Box(low[:n], high[:n], dtype=np.float32)
         self.observation_space = self._box
-        try:
-            self._world = World(spec)
-        except WorldAlreadyOpen:
-            raise NetworkError(
-                "another CrossingEnv (or World) is already open in this process: libsumo runs "
-                "one simulation per process, so gymnasium's sync vector env would silently "
-                "share one simulation between its envs; use gymnasium.make_vec(..., "
-                "vectorization_mode='async') or close the other env first") from None
+        self._listeners: list[StepListener] = []
         self._renderer: Renderer | None = None
+        self._window: Window | None = None
+        self._frames: list[np.ndarray] = []
         self._snap: Snapshot | None = None
+        self._trial = open_trial(simulation, spec=spec, driver=driver,
+                                 driver_params=driver_params, driver_seed=driver_seed,
+                                 brake_wait_from=brake_wait_from)
+        self._remote = isinstance(self._trial, RemoteTrial)
+        # frees the simulation when the env is garbage-collected without close()
+        self._free = weakref.finalize(self, self._trial.close)
+        self._closed = False
+
+    @property
+    def simulation(self) -> str:
+        """Where this env's simulation runs: "local" (this process) or "worker"."""
+        return "worker" if self._remote else "local"
 
     # -- gymnasium API -----------------------------------------------------------------------
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        self._check_open("reset")
+        mood = _mood_option(options)
         super().reset(seed=seed)
-        rng = self.np_random
-        # Spawn the same two children on every reset, so that the first reset (which also
-        # draws the participant's traits when no driver_seed was given) and every later one
-        # consume the generator alike: same seed, same episode.
-        traits_rng, trial_rng = rng.spawn(2)
-        if self._driver is None:
-            self._driver = make_driver(self._driver_name, self._driver_params, traits_rng)
-        mood = (options or {}).get("mood")
-        self.mood = Mood.parse(mood) if mood is not None else \
-            (Mood.HAPPY if rng.random() < 0.5 else Mood.SAD)
+        snap, mood, self.sumo_seed = self._trial.reset(self.np_random, mood, seed is not None)
+        if self._remote:
+            self._np_random = self._trial.rng
+        self.mood = Mood(mood)
         self._happy = 1.0 if self.mood is Mood.HAPPY else 0.0
-        self.sumo_seed = int(rng.integers(0, 2**31 - 1))
-        self._driver.reset(mood=self.mood, rng=trial_rng)
-        self._snap = self._world.reset(self.sumo_seed)
-        self._decisions: list[dict[str, Any]] = []
-        self._point = "start"
-        self._speed_sums = [0.0, 0.0]
-        self._speed_steps = [0, 0]
-        return self._observe(), {"point": self._point, "mood": self.mood.value}
+        self._snap, self._point, self._paid = snap, "start", 0.0
+        self._last_action: tuple[str, str] | None = None
+        if self.render_mode == "rgb_array_list":
+            self._frames = [self._draw(snap)]
+        elif self.render_mode == "human":
+            self._show(snap)
+        return self._observe(snap), {"point": "start", "mood": mood, "timed_out": False}
 
     def step(self, action):
-        if self._snap is None or self._snap.over:
-            raise NetworkError("step() called before reset() or after the episode ended")
-        action = int(action)
-        if not 0 <= action < 3:
-            raise NetworkError(f"action must be 0 (FAST), 1 (SLOW) or 2 (BRAKE) (got {action})")
-        snap, world, driver = self._snap, self._world, self._driver
-        self._decisions.append({"point": self._point, "action": ACTIONS[action],
-                                "time": snap.time})
-        world.set_av_target(self._speeds[action])
-        wait_until = None  # after a BRAKE: the time the next decision is due
-        if action == BRAKE and self.brake_wait_from == "command":
-            wait_until = snap.time + float(self.np_random.uniform(*BRAKE_WAIT))
-        sums, steps = self._speed_sums, self._speed_steps
-        point = None
-        while point is None:
-            # once the human has finished, the world ignores its commands: skip the driver
-            snap = world.step(_PARKED if snap.human_done else driver.act(world.human_view()))
-            if not snap.av_done:
-                sums[0] += snap.av_speed
-                steps[0] += 1
-            if not snap.human_done:
-                sums[1] += snap.human_speed
-                steps[1] += 1
-            if snap.over:
-                break
-            if snap.event is not None:
-                point = snap.event
-            elif action == BRAKE and not snap.av_done:
-                if wait_until is None and snap.av_speed == 0.0:
-                    wait_until = snap.time + float(self.np_random.uniform(*BRAKE_WAIT))
-                elif wait_until is not None and snap.time >= wait_until - 1e-9:
-                    point = "after_brake"
-        self._snap = snap
-        self._point = point or "end"
-        terminated = snap.crashed or (snap.av_done and snap.human_done)
-        truncated = snap.timed_out
-        info: dict[str, Any] = {"point": self._point, "mood": self.mood.value}
-        reward = 0.0
-        if snap.over:
-            summary = self._summary(snap)
-            reward = summary["reward"]
-            info["summary"] = summary
-        return self._observe(), reward, terminated, truncated, info
+        self._check_open("step")
+        a = _action_index(action)
+        before = self._snap
+        if before is None or before.over:
+            raise ResetNeeded("step() called before reset() or after the episode ended; "
+                              "call reset()")
+        self._last_action = (ACTIONS[a], self._point)
+        live = self._listeners or self.render_mode in ("rgb_array_list", "human")
+        summary = None
+        if self._remote:
+            snap, point, snaps, summary = self._trial.step(a, bool(live))  # type: ignore
+            self._np_random = self._trial.rng
+            for s in snaps or ():
+                self._on_snap(s)
+        else:
+            snap, point = self._trial.step(a, self._on_snap if live else None)  # type: ignore
+        self._snap, self._point = snap, point
+        info: dict[str, Any] = {"point": point, "mood": self.mood.value,
+                                "timed_out": snap.timed_out}
+        over = snap.over
+        if over:
+            info["summary"] = summary = summary or self._trial.summary()
+            reward = summary["reward"] - self._paid if self.reward_mode == "dense" \
+                else summary["reward"]
+        elif self.reward_mode == "dense":
+            reward = before.time - snap.time  # the AV has not finished (that ends the trial)
+            self._paid += reward
+        else:
+            reward = 0.0
+        return self._observe(snap), reward, over, False, info
 
     def render(self):
-        if self.render_mode != "rgb_array":
-            return None
+        self._check_open("render")
+        if self._snap is None:
+            raise ResetNeeded("render() called before reset()")
+        if self.render_mode == "rgb_array":
+            return self._draw(self._snap)
+        if self.render_mode == "rgb_array_list":
+            frames, self._frames = self._frames, []
+            return frames
+        if self.render_mode == "human":
+            self._show(self._snap)
+        return None
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        self._snap = None
+        self._free()  # closes the simulation (once)
+        if self._window is not None:
+            self._window.close()
+            self._window = None
+
+    # -- step listeners ---------------------------------------------------------------------
+
+    def add_step_listener(self, fn: StepListener) -> None:
+        """Call `fn(env, snapshot)` after every simulation step (see the class docstring)."""
+        self._listeners.append(fn)
+
+    def remove_step_listener(self, fn: StepListener) -> None:
+        """Stop calling `fn`; a `ValueError` if it was not added."""
+        try:
+            self._listeners.remove(fn)
+        except ValueError:
+            raise ValueError(f"remove_step_listener: {fn!r} is not a listener of this "
+                             "env") from None
+
+    # -- internals ---------------------------------------------------------------------------
+
+    @property
+    def _world(self):
+        """The in-process world (tests reach into it); None for a worker env."""
+        return None if self._remote else self._trial.world  # type: ignore[union-attr]
+
+    def _check_open(self, what: str) -> None:
+        if self._closed:
+            raise ClosedEnvironmentError(f"{what}() called after close()")
+
+    def _on_snap(self, snap: Snapshot) -> None:
+        for fn in tuple(self._listeners):
+            fn(self, snap)
+        if self.render_mode == "rgb_array_list":
+            self._frames.append(self._draw(snap))
+        elif self.render_mode == "human":
+            self._show(snap)
+
+    def _draw(self, snap: Snapshot) -> np.ndarray:
         if self._renderer is None:
             from sumo_net.render import Renderer
 
             self._renderer = Renderer(self.spec_net)
-        av, human = self._world.av, self._world.human
-        return self._renderer.draw(None if av.done else av.arc,
-                                   None if human.done else human.arc)
+        return self._renderer.draw(snap, mood=self.mood.value, action=self._last_action)
 
-    def close(self) -> None:
-        world: World | None = getattr(self, "_world", None)
-        if world is not None:
-            world.close()
-            del self._world
+    def _show(self, snap: Snapshot) -> None:
+        if self._window is None:
+            from sumo_net.render import Window
 
-    # -- internals ---------------------------------------------------------------------------
+            self._window = Window(f"moodcross: {self.spec_net.name}")
+        self._window.show(self._draw(snap), self.metadata["render_fps"])
 
-    def _observe(self) -> np.ndarray:
-        s = self._snap
-        assert s is not None  # reset() came first
+    def _observe(self, s: Snapshot) -> np.ndarray:
         values = [s.av_pos, s.human_pos, s.av_speed, s.human_speed, s.time,
                   float(s.av_done), float(s.human_done), float(s.crashed)]
         if self.music_aware:
@@ -231,28 +311,39 @@ class CrossingEnv(gym.Env):
         obs = np.asarray(values, dtype=np.float32)
         return np.clip(obs, self._box.low, self._box.high)
 
-    def _summary(self, snap) -> dict[str, Any]:
-        av_time = self._world.av_finish_time
-        human_time = self._world.human_finish_time
-        t = av_time if av_time is not None else snap.time
-        # The AV's reward is its own: the human still driving at the limit costs it nothing.
-        av_timed_out = snap.timed_out and av_time is None
-        sums, steps = self._speed_sums, self._speed_steps
-        return {
-            "mood": self.mood.value,
-            "sumo_seed": self.sumo_seed,
-            "av_time": av_time,
-            "human_time": human_time,
-            "crashed": bool(snap.crashed),
-            "timed_out": bool(snap.timed_out),
-            "av_timed_out": bool(av_timed_out),
-            "human_timed_out": bool(snap.timed_out and human_time is None),
-            "av_mean_speed": sums[0] / steps[0] if steps[0] else 0.0,
-            "human_mean_speed": sums[1] / steps[1] if steps[1] else 0.0,
-            "reward": -t - 100.0 * float(snap.crashed)
-            - self.spec_net.timeout_penalty * float(av_timed_out),
-            "decisions": list(self._decisions),
-        }
+    def __del__(self) -> None:
+        # also closes the window; the simulation itself is freed by the finalizer
+        if not getattr(self, "_closed", True):
+            self.close()
+
+
+def _action_index(action: Any) -> int:
+    """The action as an int 0-2, or `InvalidAction` naming what was given (never coerced)."""
+    given = action
+    if isinstance(action, np.ndarray):
+        if action.shape != ():
+            raise InvalidAction("action must be one integer 0 (FAST), 1 (SLOW) or 2 (BRAKE) "
+                                f"(got an array of shape {action.shape})")
+        action = action[()]
+    if isinstance(action, bool | np.bool_) or not isinstance(action, int | np.integer):
+        raise InvalidAction("action must be an integer 0 (FAST), 1 (SLOW) or 2 (BRAKE) "
+                            f"(got {given!r} of type {type(given).__name__})")
+    if not 0 <= action < 3:
+        raise InvalidAction(f"action must be 0 (FAST), 1 (SLOW) or 2 (BRAKE) (got {action})")
+    return int(action)
+
+
+def _mood_option(options: dict[str, Any] | None) -> str | None:
+    if options is None:
+        return None
+    if not isinstance(options, Mapping):
+        raise ValueError(f"reset options must be a dict (got {type(options).__name__})")
+    unknown = sorted(set(options) - set(RESET_OPTIONS))
+    if unknown:
+        raise ValueError(f"unknown reset option {', '.join(map(repr, unknown))}; valid: "
+                         f"{', '.join(map(repr, RESET_OPTIONS))}")
+    mood = options.get("mood")
+    return None if mood is None else Mood.parse(mood).value
 
 
 def _bounds(spec: NetworkSpec) -> tuple[np.ndarray, np.ndarray]:

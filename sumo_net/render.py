@@ -1,26 +1,49 @@
-"""Top-down RGB pictures of the crossing without a display: the roads rasterised once from
-the network's lane geometry, the two cars drawn on a copy each frame (the human's car red,
-the AV blue, as in the paper's figure 1)."""
+"""Frames of the crossing without a display, and a pygame window for `render_mode="human"`.
+
+The map (every lane of the network at its width, lane borders, stop lines, both routes and
+the conflict point) is drawn once with Pillow; each frame draws the two cars on a copy (the
+human's car red, the AV blue, as in the paper's figure 1; a white nose shows the heading)
+and a side panel: time, music, both speeds, the AV's last action and its decision point, a
+legend, and a crash banner.
+"""
 
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 import sumolib
-from sumolib.geomhelper import polyLength, positionAtShapeOffset, rotationAtShapeOffset
+from gymnasium.error import DependencyNotInstalled
+from PIL import Image, ImageDraw, ImageFont
+from sumolib.geomhelper import move2side, polyLength, positionAtShapeOffset, rotationAtShapeOffset
 
 from sumo_net.spec import NetworkSpec, RoutePath, VehicleSpec
+from sumo_net.world import Snapshot
 
-GRASS, ROAD, AV_BLUE, HUMAN_RED = (60, 110, 60), (90, 90, 90), (30, 80, 230), (220, 30, 30)
+GRASS, ROAD, BORDER, PANEL = (70, 115, 70), (85, 85, 90), (200, 200, 200), (28, 28, 34)
+AV_BLUE, HUMAN_RED, CRASH = (30, 80, 230), (220, 30, 30), (255, 200, 0)
+TEXT, DIM = (235, 235, 235), (150, 150, 160)
+MOOD_COLOUR = {"happy": (250, 200, 60), "sad": (150, 120, 230)}
+
+
+def require_pygame() -> None:
+    """A clear error naming the extra when pygame is missing."""
+    import importlib.util
+
+    if importlib.util.find_spec("pygame") is None:
+        raise DependencyNotInstalled("render_mode='human' needs pygame: "
+                                     "pip install 'moodcross[viz]' (pygame-ce)")
 
 
 class Renderer:
-    def __init__(self, spec: NetworkSpec, size: int = 400, margin: float = 5.0) -> None:
+    """Draws `Snapshot`s of one network as RGB arrays of shape (size, size + panel, 3)."""
+
+    def __init__(self, spec: NetworkSpec, size: int = 480, panel: int = 240,
+                 margin: float = 5.0) -> None:
         self.spec = spec
         net = sumolib.net.readNet(str(spec.net_file), withInternal=True)
-        lanes = [net.getLane(lane_id) for lane_id in (*spec.av_path.lanes,
-                                                      *spec.human_path.lanes)]
+        lanes = [lane for edge in net.getEdges(withInternal=True) for lane in edge.getLanes()]
         # lane id -> (shape, shape length / lane length): SUMO positions are lane lengths
         self._shapes = {lane.getID(): (lane.getShape(),
                                        polyLength(lane.getShape()) / lane.getLength())
@@ -30,65 +53,159 @@ class Renderer:
         self.x0, self.y1 = min(xs) - margin, max(ys) + margin
         span = max(max(xs) - min(xs), max(ys) - min(ys)) + 2 * margin
         self.scale = size / span  # pixels per metre
-        self.size = size
-        self.background = np.empty((size, size, 3), dtype=np.uint8)
-        self.background[:] = GRASS
-        for lane in lanes:
-            shape = lane.getShape()
-            for (ax, ay), (bx, by) in zip(shape, shape[1:], strict=False):
-                self._stroke(self.background, (ax, ay), (bx, by), lane.getWidth() / 2, ROAD)
+        self.size, self.panel = size, panel
+        self.font = ImageFont.load_default(size=15)
+        self.small = ImageFont.load_default(size=12)
+        self.background = self._draw_map(net, lanes)
 
-    def _pixels(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _px(self, x: float, y: float) -> tuple[float, float]:
         return (x - self.x0) * self.scale, (self.y1 - y) * self.scale
 
-    def _grid(self, xs: list[float], ys: list[float], pad: float):
-        """Pixel-centre coordinates (in metres) of the bounding box around some points."""
-        px, py = self._pixels(np.array(xs), np.array(ys))
-        c0 = int(max(0, np.floor(px.min() - pad * self.scale)))
-        c1 = int(min(self.size, np.ceil(px.max() + pad * self.scale) + 1))
-        r0 = int(max(0, np.floor(py.min() - pad * self.scale)))
-        r1 = int(min(self.size, np.ceil(py.max() + pad * self.scale) + 1))
-        cols, rows = np.meshgrid(np.arange(c0, c1) + 0.5, np.arange(r0, r1) + 0.5)
-        return (slice(r0, r1), slice(c0, c1)), cols / self.scale + self.x0, \
-            self.y1 - rows / self.scale
+    def _line(self, draw: ImageDraw.ImageDraw, shape, colour, width_m: float) -> None:
+        width = max(1, round(width_m * self.scale))
+        draw.line([self._px(x, y) for x, y in shape], fill=colour, width=width, joint="curve")
 
-    def _stroke(self, image, a, b, half_width, colour) -> None:
-        window, gx, gy = self._grid([a[0], b[0]], [a[1], b[1]], half_width)
-        ax, ay = a
-        dx, dy = b[0] - ax, b[1] - ay
-        t = np.clip(((gx - ax) * dx + (gy - ay) * dy) / max(dx * dx + dy * dy, 1e-12), 0, 1)
-        near = np.hypot(gx - (ax + t * dx), gy - (ay + t * dy)) <= half_width
-        image[window][near] = colour
+    def _draw_map(self, net, lanes) -> Image.Image:
+        image = Image.new("RGB", (self.size + self.panel, self.size), GRASS)
+        draw = ImageDraw.Draw(image)
+        for lane in lanes:
+            self._line(draw, lane.getShape(), ROAD, lane.getWidth())
+        for lane in lanes:
+            if lane.getEdge().isSpecial():
+                continue
+            shape, half = lane.getShape(), lane.getWidth() / 2
+            for side in (-half, half):
+                self._line(draw, move2side(shape, side), BORDER, 0.15)
+            if lane.getOutgoing() and lane.getEdge().getToNode().getType() != "dead_end":
+                # stop line: across the lane's end
+                (ax, ay), (bx, by) = shape[-2], shape[-1]
+                d = math.hypot(bx - ax, by - ay) or 1.0
+                nx, ny = -(by - ay) / d * half, (bx - ax) / d * half
+                self._line(draw, [(bx + nx, by + ny), (bx - nx, by - ny)], TEXT, 0.5)
+        spec = self.spec
+        for path, colour in ((spec.av_path, AV_BLUE), (spec.human_path, HUMAN_RED)):
+            for lane_id in path.lanes:
+                self._line(draw, self._shapes[lane_id][0], _mix(colour, ROAD, 0.35), 0.4)
+        cx, cy = self._px(*self._point(spec.av_path, spec.av_conflict))
+        r = max(3.0, 1.2 * self.scale)
+        draw.line([(cx - r, cy - r), (cx + r, cy + r)], fill=CRASH, width=2)
+        draw.line([(cx - r, cy + r), (cx + r, cy - r)], fill=CRASH, width=2)
+        draw.rectangle([self.size, 0, self.size + self.panel, self.size], fill=PANEL)
+        self._legend(draw)
+        return image
 
-    def _fill(self, image, corners, colour) -> None:
-        xs, ys = [c[0] for c in corners], [c[1] for c in corners]
-        window, gx, gy = self._grid(xs, ys, 0.0)
-        inside = np.ones(gx.shape, dtype=bool)
-        sign = None
-        for i in range(len(corners)):
-            (x1, y1), (x2, y2) = corners[i], corners[(i + 1) % len(corners)]
-            cross = (x2 - x1) * (gy - y1) - (y2 - y1) * (gx - x1)
-            sign = np.sign(cross.sum()) if sign is None else sign
-            inside &= cross * sign >= 0
-        image[window][inside] = colour
+    def _legend(self, draw: ImageDraw.ImageDraw) -> None:
+        x, y = self.size + 14, self.size - 92
+        draw.text((x, y), "legend", font=self.small, fill=DIM)
+        for k, (colour, label) in enumerate(((AV_BLUE, "AV (the agent)"),
+                                             (HUMAN_RED, "human car (driver model)"),
+                                             (CRASH, "conflict point / crash"))):
+            yy = y + 18 + 18 * k
+            draw.rectangle([x, yy + 2, x + 16, yy + 12], fill=colour)
+            draw.text((x + 24, yy), label, font=self.small, fill=TEXT)
+        draw.text((x, y + 74), "white nose: heading", font=self.small, fill=DIM)
 
-    def _corners(self, path: RoutePath, vtype: VehicleSpec, arc: float):
-        """The car's rectangle when its front bumper is `arc` metres along its route."""
-        lane, pos = path.locate(arc)
+    def _point(self, path: RoutePath, arc: float) -> tuple[float, float]:
+        lane, pos = path.locate(min(max(arc, 0.0), path.length))
+        shape, factor = self._shapes[lane]
+        return positionAtShapeOffset(shape, pos * factor)
+
+    def _car(self, path: RoutePath, vtype: VehicleSpec, arc: float):
+        """The car's rectangle and its nose triangle (pixels) with its front at `arc`."""
+        lane, pos = path.locate(min(max(arc, 0.0), path.length))
         shape, factor = self._shapes[lane]
         x, y = positionAtShapeOffset(shape, pos * factor)
         angle = rotationAtShapeOffset(shape, pos * factor)  # radians, mathematical
         fx, fy = math.cos(angle), math.sin(angle)
         lx, ly = -fy * vtype.width / 2, fx * vtype.width / 2
         bx, by = x - fx * vtype.length, y - fy * vtype.length
-        return [(x + lx, y + ly), (x - lx, y - ly), (bx - lx, by - ly), (bx + lx, by + ly)]
+        nose = vtype.length * 0.3
+        body = [(x + lx, y + ly), (x - lx, y - ly), (bx - lx, by - ly), (bx + lx, by + ly)]
+        tip = [(x, y), (x - fx * nose + lx * 0.8, y - fy * nose + ly * 0.8),
+               (x - fx * nose - lx * 0.8, y - fy * nose - ly * 0.8)]
+        return [self._px(*p) for p in body], [self._px(*p) for p in tip]
 
-    def draw(self, av_arc: float | None, human_arc: float | None) -> np.ndarray:
-        """A frame with the cars at these route positions (None: the car has left)."""
+    def draw(self, snap: Snapshot, mood: str, action: tuple[str, str] | None) -> np.ndarray:
+        """A frame of this snapshot; `action` is the AV's last (action, decision point)."""
         image = self.background.copy()
+        draw = ImageDraw.Draw(image)
         spec = self.spec
-        for arc, path, vtype, colour in ((av_arc, spec.av_path, spec.av, AV_BLUE),
-                                         (human_arc, spec.human_path, spec.human, HUMAN_RED)):
-            if arc is not None:
-                self._fill(image, self._corners(path, vtype, arc), colour)
-        return image
+        cars = ((snap.av_pos + spec.av_conflict, snap.av_done, spec.av_path, spec.av, AV_BLUE),
+                (snap.human_pos + spec.human_conflict, snap.human_done, spec.human_path,
+                 spec.human, HUMAN_RED))
+        centres = []
+        for arc, done, path, vtype, colour in cars:
+            body, tip = self._car(path, vtype, arc)
+            # a finished car has left the network: an outline at its route's end
+            draw.polygon(body, fill=None if done else colour, outline=colour if done else
+                         (0, 0, 0))
+            if not done:
+                draw.polygon(tip, fill=(255, 255, 255))
+            centres.append(np.mean(body, axis=0))
+        if snap.crashed:
+            cx, cy = np.mean(centres, axis=0)
+            r = max(8.0, 3.0 * self.scale)
+            star = [(cx + (r if k % 2 == 0 else r / 2.2) * math.cos(k * math.pi / 8),
+                     cy + (r if k % 2 == 0 else r / 2.2) * math.sin(k * math.pi / 8))
+                    for k in range(16)]
+            draw.polygon(star, fill=CRASH, outline=(200, 0, 0))
+        self._panel(draw, snap, mood, action)
+        return np.asarray(image)
+
+    def _panel(self, draw: ImageDraw.ImageDraw, snap: Snapshot, mood: str,
+               action: tuple[str, str] | None) -> None:
+        x, f = self.size + 14, self.font
+        draw.text((x, 12), self.spec.name, font=self.small, fill=DIM)
+        draw.text((x, 32), f"t = {snap.time:5.1f} s", font=f, fill=TEXT)
+        draw.text((x, 56), "music:", font=f, fill=TEXT)
+        draw.text((x + 62, 56), mood, font=f, fill=MOOD_COLOUR.get(mood, TEXT))
+        rows = (("AV", snap.av_speed, snap.av_done, AV_BLUE),
+                ("human", snap.human_speed, snap.human_done, HUMAN_RED))
+        for k, (name, speed, done, colour) in enumerate(rows):
+            y = 88 + 24 * k
+            draw.rectangle([x, y + 3, x + 12, y + 15], fill=colour)
+            state = "finished" if done else f"{speed:5.1f} m/s"
+            draw.text((x + 20, y), f"{name:6s} {state}", font=f, fill=TEXT)
+        if action is None:
+            text = "AV action: (none yet)"
+        else:
+            text = f"AV action: {action[0]}"
+            draw.text((x, 166), f"decided at: {action[1]}", font=f, fill=TEXT)
+        draw.text((x, 142), text, font=f, fill=TEXT)
+        if snap.crashed:
+            draw.rectangle([self.size + 8, 200, self.size + self.panel - 8, 236], fill=CRASH)
+            draw.text((x + 4, 208), "CRASH", font=f, fill=(160, 0, 0))
+        elif snap.timed_out:
+            draw.text((x, 208), "time limit reached", font=f, fill=CRASH)
+
+
+def _mix(a: tuple[int, int, int], b: tuple[int, int, int], w: float) -> tuple[int, ...]:
+    return tuple(round(w * p + (1 - w) * q) for p, q in zip(a, b, strict=True))
+
+
+class Window:
+    """A pygame window showing frames at a given pace (`render_mode="human"`)."""
+
+    def __init__(self, title: str) -> None:
+        require_pygame()
+        os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+        import pygame
+
+        self._pygame = pygame
+        pygame.display.init()
+        self._title = title
+        self._screen = None
+        self._clock = pygame.time.Clock()
+
+    def show(self, frame: np.ndarray, fps: float) -> None:
+        pg = self._pygame
+        if self._screen is None:
+            self._screen = pg.display.set_mode((frame.shape[1], frame.shape[0]))
+            pg.display.set_caption(self._title)
+        self._screen.blit(pg.surfarray.make_surface(frame.swapaxes(0, 1)), (0, 0))
+        pg.event.pump()
+        pg.display.flip()
+        self._clock.tick(fps)
+
+    def close(self) -> None:
+        self._pygame.display.quit()

@@ -1,0 +1,180 @@
+"""One participant's trials at the crossing: the world, the human driver and the AV's decision
+loop, without any gymnasium machinery.
+
+`CrossingEnv` (in-process), its worker processes (`sumo_net.env_worker`) and the PettingZoo
+env all drive this same class, so their episodes cannot drift apart. All randomness comes from
+the generator handed to `reset` (the env's `np_random`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import numpy as np
+
+from drivers.base import Driver, DriverCommand, Mood
+from drivers.registry import load_driver, make_driver
+from sumo_net.errors import NetworkError
+from sumo_net.spec import NetworkSpec, load_network
+from sumo_net.world import Snapshot, World
+
+ACTIONS = ("FAST", "SLOW", "BRAKE")
+FAST, SLOW, BRAKE = range(3)
+BRAKE_WAIT = (3.0, 5.0)  # s, the paper's "randomized duration of 3-5 seconds"
+# When the 3-5 s wait after a BRAKE starts: "stop" (once the AV has stopped, the paper's "after
+# waiting": docs/design.md) or "command" (from the BRAKE command itself).
+BRAKE_WAIT_FROM = ("stop", "command")
+PARKED = DriverCommand.forward(0.0)
+
+SnapListener = Callable[[Snapshot], None]
+
+
+def network_spec(network: NetworkSpec | str | None) -> NetworkSpec:
+    return network if isinstance(network, NetworkSpec) else load_network(network)
+
+
+def check_brake_wait_from(value: str) -> None:
+    if value not in BRAKE_WAIT_FROM:
+        raise NetworkError(f"brake_wait_from must be one of {', '.join(BRAKE_WAIT_FROM)} "
+                           f"(got {value!r})")
+
+
+class Trial:
+    """The simulation of one env: opens this process's libsumo `World` (only one per process)."""
+
+    def __init__(self, spec: NetworkSpec, driver: str = "mood",
+                 driver_params: Mapping[str, Any] | None = None, driver_seed: int | None = None,
+                 brake_wait_from: str = "stop") -> None:
+        check_brake_wait_from(brake_wait_from)
+        # an unknown driver fails here, not at the first reset; kept, because a participant
+        # may be drawn on every seeded reset and an entry-point lookup costs ~2 ms
+        self._factory = load_driver(driver)
+        self.spec = spec
+        self.brake_wait_from = brake_wait_from
+        self._driver_name = driver
+        self._driver_params = dict(driver_params or {})
+        self.fixed_participant = driver_seed is not None
+        self.driver: Driver | None = None
+        if driver_seed is not None:
+            self.driver = make_driver(driver, self._driver_params,
+                                      np.random.default_rng(driver_seed))
+        self._speeds = (spec.fast_speed, spec.slow_speed, 0.0)
+        self.rng = np.random.default_rng()
+        self.world = World(spec)  # last: nothing above holds a simulation
+
+    # -- a trial ---------------------------------------------------------------------------
+
+    def reset(self, rng: np.random.Generator, mood: str | None,
+              new_participant: bool) -> tuple[Snapshot, str, int]:
+        """Start a trial; return its first snapshot, the music's mood and SUMO's seed.
+
+        A new participant is drawn from `rng` when `new_participant` (a seeded reset) or at
+        the first reset, unless `driver_seed` fixed it at construction."""
+        self.rng = rng
+        # Spawn the same two children on every reset, so that every reset consumes the
+        # generator alike whether or not it draws a participant: same seed, same episode.
+        traits_rng, trial_rng = rng.spawn(2)
+        if self.driver is None:
+            self.driver = make_driver(self._driver_name, self._driver_params, traits_rng)
+        elif new_participant and not self.fixed_participant:
+            # same factory and parameters as the first participant's (checked by make_driver)
+            self.driver = self._factory(dict(self._driver_params), traits_rng)
+        assert self.driver is not None
+        self.mood = Mood.parse(mood) if mood is not None else \
+            (Mood.HAPPY if rng.random() < 0.5 else Mood.SAD)
+        self.sumo_seed = int(rng.integers(0, 2**31 - 1))
+        self.driver.reset(mood=self.mood, rng=trial_rng)
+        self.snap = self.world.reset(self.sumo_seed)
+        self.decisions: list[dict[str, Any]] = []
+        self.point = "start"
+        self._speed_sums = [0.0, 0.0]
+        self._speed_steps = [0, 0]
+        self._wait_until: float | None = None
+        self._action = FAST
+        return self.snap, self.mood.value, self.sumo_seed
+
+    def decide(self, action: int) -> None:
+        """The AV's decision at the current decision point (`action` already validated)."""
+        snap = self.snap
+        self.decisions.append({"point": self.point, "action": ACTIONS[action],
+                               "time": snap.time})
+        self.world.set_av_target(self._speeds[action])
+        self._action = action
+        self._wait_until = None  # after a BRAKE: the time the next decision is due
+        if action == BRAKE and self.brake_wait_from == "command":
+            self._wait_until = snap.time + float(self.rng.uniform(*BRAKE_WAIT))
+
+    def advance(self, human: DriverCommand | None = None) -> str | None:
+        """One simulation step with the human's command (None: the driver plugin's); return
+        the decision point reached in it ("end" when the trial is over), else None."""
+        snap = self.snap
+        if human is None:
+            # once the human has finished, the world ignores its commands: skip the driver
+            human = PARKED if snap.human_done else self.driver.act(  # type: ignore[union-attr]
+                self.world.human_view())
+        snap = self.snap = self.world.step(human)
+        if not snap.av_done:
+            self._speed_sums[0] += snap.av_speed
+            self._speed_steps[0] += 1
+        if not snap.human_done:
+            self._speed_sums[1] += snap.human_speed
+            self._speed_steps[1] += 1
+        if snap.over:
+            self.point = "end"
+            return "end"
+        point = snap.event
+        if point is None and self._action == BRAKE and not snap.av_done:
+            wait_until = self._wait_until
+            if wait_until is None:
+                if snap.av_speed == 0.0:
+                    self._wait_until = snap.time + float(self.rng.uniform(*BRAKE_WAIT))
+            elif snap.time >= wait_until - 1e-9:
+                point = "after_brake"
+        if point is not None:
+            self.point = point
+        return point
+
+    def step(self, action: int, on_snap: SnapListener | None = None) -> tuple[Snapshot, str]:
+        """One AV decision: simulate until the next decision point or the trial's end; return
+        the last snapshot and the point reached. `on_snap` sees every simulation step."""
+        self.decide(action)
+        advance = self.advance
+        if on_snap is None:
+            while advance() is None:
+                pass
+        else:
+            while True:
+                point = advance()
+                on_snap(self.snap)
+                if point is not None:
+                    break
+        return self.snap, self.point
+
+    def summary(self) -> dict[str, Any]:
+        """The finished trial's summary (the study's trial record reads these keys)."""
+        snap = self.snap
+        av_time = self.world.av_finish_time
+        human_time = self.world.human_finish_time
+        t = av_time if av_time is not None else snap.time
+        # The AV's reward is its own: the human still driving at the limit costs it nothing.
+        av_timed_out = snap.timed_out and av_time is None
+        sums, steps = self._speed_sums, self._speed_steps
+        return {
+            "mood": self.mood.value,
+            "sumo_seed": self.sumo_seed,
+            "av_time": av_time,
+            "human_time": human_time,
+            "crashed": bool(snap.crashed),
+            "timed_out": bool(snap.timed_out),
+            "av_timed_out": bool(av_timed_out),
+            "human_timed_out": bool(snap.timed_out and human_time is None),
+            "av_mean_speed": sums[0] / steps[0] if steps[0] else 0.0,
+            "human_mean_speed": sums[1] / steps[1] if steps[1] else 0.0,
+            "reward": -t - 100.0 * float(snap.crashed)
+            - self.spec.timeout_penalty * float(av_timed_out),
+            "decisions": list(self.decisions),
+        }
+
+    def close(self) -> None:
+        self.world.close()
