@@ -160,10 +160,7 @@ class CrossingEnv(gym.Env):
         # frames at the simulation's pace (RecordVideo and the window read this)
         self.metadata = {**self.metadata, "render_fps": round(1.0 / spec.step_length)}
         self.action_space = gym.spaces.Discrete(3)
-        low, high = _bounds(spec)
-        n = 9 if self.music_aware else 8
-        self._box = gym.spaces.Box(low[:n], high[:n], dtype=np.float32)
-        self.observation_space = self._box
+        self._box = self.observation_space = observation_space(spec, self.music_aware)
         self._listeners: list[StepListener] = []
         self._renderer: Renderer | None = None
         self._window: Window | None = None
@@ -186,7 +183,7 @@ class CrossingEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         self._check_open("reset")
-        mood = _mood_option(options)
+        mood = mood_option(options)
         super().reset(seed=seed)
         snap, mood, self.sumo_seed = self._trial.reset(self.np_random, mood, seed is not None)
         if self._remote:
@@ -203,7 +200,7 @@ class CrossingEnv(gym.Env):
 
     def step(self, action):
         self._check_open("step")
-        a = _action_index(action)
+        a = action_index(action)
         before = self._snap
         if before is None or before.over:
             raise ResetNeeded("step() called before reset() or after the episode ended; "
@@ -304,12 +301,7 @@ class CrossingEnv(gym.Env):
         self._window.show(self._draw(snap), self.metadata["render_fps"])
 
     def _observe(self, s: Snapshot) -> np.ndarray:
-        values = [s.av_pos, s.human_pos, s.av_speed, s.human_speed, s.time,
-                  float(s.av_done), float(s.human_done), float(s.crashed)]
-        if self.music_aware:
-            values.append(self._happy)
-        obs = np.asarray(values, dtype=np.float32)
-        return np.clip(obs, self._box.low, self._box.high)
+        return observation(s, self._happy, self._box)
 
     def __del__(self) -> None:
         # also closes the window; the simulation itself is freed by the finalizer
@@ -317,23 +309,40 @@ class CrossingEnv(gym.Env):
             self.close()
 
 
-def _action_index(action: Any) -> int:
-    """The action as an int 0-2, or `InvalidAction` naming what was given (never coerced)."""
+def observation(s: Snapshot, happy: float, box: gym.spaces.Box) -> np.ndarray:
+    """The observation vector (see the table in `CrossingEnv`), 8 or 9 values as `box`."""
+    values = [s.av_pos, s.human_pos, s.av_speed, s.human_speed, s.time,
+              float(s.av_done), float(s.human_done), float(s.crashed), happy]
+    obs = np.asarray(values[:box.shape[0]], dtype=np.float32)
+    return np.clip(obs, box.low, box.high)
+
+
+def observation_space(spec: NetworkSpec, music_aware: bool) -> gym.spaces.Box:
+    low, high = _bounds(spec)
+    n = 9 if music_aware else 8
+    return gym.spaces.Box(low[:n], high[:n], dtype=np.float32)
+
+
+def action_index(action: Any, names: tuple[str, ...] = ACTIONS) -> int:
+    """The action as an int index of `names`, or `InvalidAction` naming what was given (never
+    coerced: floats, bools, strings and arrays other than 0-d integer ones are refused)."""
     given = action
+    choices = ", ".join(f"{k} ({name})" for k, name in enumerate(names))
     if isinstance(action, np.ndarray):
         if action.shape != ():
-            raise InvalidAction("action must be one integer 0 (FAST), 1 (SLOW) or 2 (BRAKE) "
+            raise InvalidAction(f"action must be one integer {choices} "
                                 f"(got an array of shape {action.shape})")
         action = action[()]
     if isinstance(action, bool | np.bool_) or not isinstance(action, int | np.integer):
-        raise InvalidAction("action must be an integer 0 (FAST), 1 (SLOW) or 2 (BRAKE) "
+        raise InvalidAction(f"action must be an integer {choices} "
                             f"(got {given!r} of type {type(given).__name__})")
-    if not 0 <= action < 3:
-        raise InvalidAction(f"action must be 0 (FAST), 1 (SLOW) or 2 (BRAKE) (got {action})")
+    if not 0 <= action < len(names):
+        raise InvalidAction(f"action must be {choices} (got {action})")
     return int(action)
 
 
-def _mood_option(options: dict[str, Any] | None) -> str | None:
+def mood_option(options: dict[str, Any] | None) -> str | None:
+    """The `mood` of reset options (None: draw it); unknown keys raise `ValueError`."""
     if options is None:
         return None
     if not isinstance(options, Mapping):

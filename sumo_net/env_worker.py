@@ -113,7 +113,7 @@ class RemoteTrial:
     def decide(self, action: int) -> None:
         self._call("decide", action)
 
-    def advance(self, human: Any = None) -> tuple[Snapshot, str | None]:
+    def advance_snap(self, human: Any = None) -> tuple[Snapshot, str | None]:
         return self._call("advance_snap", human)  # type: ignore[no-any-return]
 
     def summary(self) -> dict[str, Any]:
@@ -175,9 +175,6 @@ def serve(conn: Connection) -> None:
                 snaps: list[Snapshot] | None = [] if record else None
                 snap, point = trial.step(action, None if snaps is None else snaps.append)
                 value: Any = (snap, point, snaps, trial.summary() if snap.over else None)
-            elif name == "advance_snap":
-                point = trial.advance(*args)
-                value = (trial.snap, point)
             else:
                 value = getattr(trial, name)(*args)
             conn.send(("ok", value, trial.rng))

@@ -135,6 +135,11 @@ class Trial:
             self.point = point
         return point
 
+    def advance_snap(self, human: DriverCommand | None = None) -> tuple[Snapshot, str | None]:
+        """`advance`, returning the new snapshot too (one call for a worker)."""
+        point = self.advance(human)
+        return self.snap, point
+
     def step(self, action: int, on_snap: SnapListener | None = None) -> tuple[Snapshot, str]:
         """One AV decision: simulate until the next decision point or the trial's end; return
         the last snapshot and the point reached. `on_snap` sees every simulation step."""

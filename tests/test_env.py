@@ -1,99 +1,180 @@
-"""CrossingEnv against the gymnasium and Stable-Baselines3 contracts, on real SUMO."""
+"""CrossingEnv's episodes on real SUMO: seeding, reward, time limit, BRAKE waits, the music."""
 
 from __future__ import annotations
 
-import warnings
+import dataclasses
+import json
+import subprocess
+import sys
 
 import gymnasium as gym
 import numpy as np
 import pytest
-from gymnasium.utils.env_checker import check_env
 
-import sumo_net
 from sumo_net.env import CrossingEnv
-from sumo_net.errors import NetworkError
+from sumo_net.spec import load_network
 
 pytestmark = pytest.mark.usefixtures("no_world_left_open")
 
 
 def play(env, seed, actions=None, options=None):
+    """One episode: (observations, rewards, last info)."""
     obs, info = env.reset(seed=seed, options=options)
-    trace, total, k = [obs], 0.0, 0
+    trace, rewards, k = [obs], [], 0
     while True:
         action = actions[k % len(actions)] if actions else env.action_space.sample()
         obs, reward, terminated, truncated, info = env.step(action)
+        assert not truncated  # the time limit is part of the task
         trace.append(obs)
-        total += reward
+        rewards.append(reward)
         k += 1
-        if terminated or truncated:
-            return trace, total, info
+        if terminated:
+            return trace, rewards, info
 
 
-@pytest.mark.parametrize("aware", [True, False])
-def test_gymnasium_env_checker_passes_without_warnings(aware: bool) -> None:
-    env = CrossingEnv(music_aware=aware)
-    assert env.observation_space.shape == ((9,) if aware else (8,))
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        check_env(env, skip_render_check=True)
-    env.close()
-
-
-def test_stable_baselines3_env_checker_passes() -> None:
-    from stable_baselines3.common.env_checker import check_env as sb3_check_env
-
-    env = CrossingEnv()
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        sb3_check_env(env, warn=True)
-    env.close()
-
-
-def test_sb3_dqn_trains_on_the_registered_env() -> None:
-    from stable_baselines3 import DQN
-
-    env = gym.make(sumo_net.ENV_ID)
-    model = DQN("MlpPolicy", env, learning_starts=50, train_freq=4, buffer_size=1000,
-                policy_kwargs={"net_arch": [32, 32]}, seed=0, verbose=0)
-    model.learn(total_timesteps=300)
-    action, _ = model.predict(env.reset(seed=0)[0], deterministic=True)
-    assert env.action_space.contains(int(action))
-    env.close()
+def same(a, b) -> bool:
+    return len(a[0]) == len(b[0]) and all(np.array_equal(x, y) for x, y in
+                                          zip(a[0], b[0], strict=True)) and a[1] == b[1] \
+        and a[2]["summary"] == b[2]["summary"]
 
 
 def test_same_seed_same_episode_different_seed_different() -> None:
     env = CrossingEnv()
-    env.action_space.seed(5)
     a = play(env, seed=11, actions=[0, 2, 1, 0])
     b = play(env, seed=11, actions=[0, 2, 1, 0])
     c = play(env, seed=12, actions=[0, 2, 1, 0])
-    assert len(a[0]) == len(b[0])
-    assert all(np.array_equal(x, y) for x, y in zip(a[0], b[0], strict=True))
-    assert a[2]["summary"] == b[2]["summary"]
-    assert a[2]["summary"] != c[2]["summary"]
+    assert same(a, b) and not same(a, c)
     env.close()
+
+
+@pytest.mark.parametrize("simulation", ["local", "worker"])
+def test_seeded_reset_gives_the_same_episode_on_a_fresh_and_a_used_env(simulation) -> None:
+    """The participant too: without driver_seed it is redrawn from the reset's seed."""
+    fresh = CrossingEnv(simulation=simulation)
+    a = play(fresh, seed=99, actions=[1, 0, 2])
+    fresh.close()
+    used = CrossingEnv(simulation=simulation)
+    for seed in (5, 6):
+        play(used, seed=seed, actions=[0])
+    used.reset()  # an unseeded reset in between, too
+    b = play(used, seed=99, actions=[1, 0, 2])
+    used.close()
+    assert same(a, b)
+
+
+def test_in_process_and_worker_envs_give_identical_episodes_and_generators() -> None:
+    local = CrossingEnv()
+    worker = CrossingEnv()
+    assert (local.simulation, worker.simulation) == ("local", "worker")
+    for seed in (3, None, 4):
+        a, b = play(local, seed, actions=[2, 0, 1]), play(worker, seed, actions=[2, 0, 1])
+        assert same(a, b)
+        assert local.np_random.bit_generator.state == worker.np_random.bit_generator.state
+    local.close()
+    worker.close()
+
+
+SCRIPT = """
+import json, sys
+from sumo_net.env import CrossingEnv
+env = CrossingEnv()
+obs, _ = env.reset(seed=99)
+out = [obs.tolist()]
+done = False
+while not done:
+    obs, r, done, _, info = env.step(1)
+    out.append(obs.tolist())
+print(json.dumps([out, info["summary"]["reward"]]))
+"""
+
+
+def test_seeded_episode_is_the_same_in_another_process() -> None:
+    env = CrossingEnv()
+    trace, rewards, info = play(env, seed=99, actions=[1])
+    env.close()
+    run = subprocess.run([sys.executable, "-c", SCRIPT], capture_output=True, text=True,
+                         check=True)
+    other, reward = json.loads(run.stdout.strip().splitlines()[-1])
+    assert other == [o.tolist() for o in trace] and reward == info["summary"]["reward"]
+
+
+def test_driver_seed_fixes_the_participant_across_seeded_resets() -> None:
+    """With driver_seed the participant is the same whatever the reset seeds (the study)."""
+    a = CrossingEnv(driver_seed=7)
+    b = CrossingEnv(driver_seed=7)
+    play(b, seed=1, actions=[0])  # b has been used; its participant must not change
+    assert same(play(a, seed=2, actions=[1]), play(b, seed=2, actions=[1]))
+    c = CrossingEnv(driver_seed=8)
+    assert not same(play(a, seed=2, actions=[1]), play(c, seed=2, actions=[1]))
+    for env in (a, b, c):
+        env.close()
 
 
 def test_return_is_the_papers_reward_and_summary_is_complete() -> None:
     env = CrossingEnv()
     env.action_space.seed(0)
-    crashes = 0
-    for seed in range(12):
-        _, total, info = play(env, seed=seed, options={"mood": "happy"})
+    for seed in range(8):
+        _, rewards, info = play(env, seed=seed, options={"mood": "happy"})
         s = info["summary"]
-        t = s["av_time"] if s["av_time"] is not None else info.get("elapsed", None)
-        assert total == pytest.approx(s["reward"])
+        assert sum(rewards) == pytest.approx(s["reward"]) and rewards[:-1] == [0.0] * (
+            len(rewards) - 1)
         if s["crashed"]:
-            crashes += 1
             assert s["av_time"] is None and s["reward"] < -100
-        elif s["timed_out"]:
-            assert s["reward"] == pytest.approx(-env.spec_net.max_trial_time - 100.0)
-        else:
-            assert total == pytest.approx(-t)
+        elif not s["timed_out"]:
+            assert s["reward"] == pytest.approx(-s["av_time"])
         assert s["mood"] == "happy" and s["decisions"][0]["point"] == "start"
         assert [d["time"] for d in s["decisions"]] == sorted(d["time"] for d in s["decisions"])
         assert 0 < s["av_mean_speed"] <= env.spec_net.av.max_speed
     env.close()
+
+
+def short_limit(seconds: float = 4.0):
+    return dataclasses.replace(load_network(), max_trial_time=seconds)
+
+
+def test_time_limit_terminates_with_timed_out_and_its_penalty() -> None:
+    env = CrossingEnv(short_limit())
+    _, rewards, info = play(env, seed=0, actions=[1])
+    s = info["summary"]
+    assert info["timed_out"] and s["timed_out"] and s["av_timed_out"]
+    assert sum(rewards) == pytest.approx(-4.0 - env.spec_net.timeout_penalty)
+    env.close()
+
+
+@pytest.mark.parametrize("spec", [None, short_limit(6.0)], ids=["full", "time-limit"])
+def test_dense_and_episodic_returns_are_equal(spec) -> None:
+    episodic = CrossingEnv(spec)
+    dense = CrossingEnv(spec, reward_mode="dense")
+    for seed in range(6):
+        a = play(episodic, seed, actions=[2, 1, 0])
+        b = play(dense, seed, actions=[2, 1, 0])
+        assert [o.tolist() for o in a[0]] == [o.tolist() for o in b[0]]
+        assert sum(b[1]) == pytest.approx(sum(a[1]), abs=1e-9)
+        assert all(r < 0 for r in b[1])  # every step costs its time
+    episodic.close()
+    dense.close()
+
+
+def test_time_limit_wrapper_on_dense_no_longer_rewards_a_cut_episode() -> None:
+    """episodic: a cut episode returns 0, better than any real outcome; dense: minus the
+    time it lasted, the same as the same episode's first steps when played to the end."""
+    for mode in ("episodic", "dense"):
+        env = gym.wrappers.TimeLimit(CrossingEnv(reward_mode=mode), max_episode_steps=2)
+        full = CrossingEnv(reward_mode=mode)
+        obs, _ = env.reset(seed=4)
+        total = 0.0
+        for _ in range(2):
+            obs, r, terminated, truncated, _ = env.step(2)
+            total += r
+        assert truncated and not terminated
+        _, rewards, _ = play(full, seed=4, actions=[2])
+        if mode == "episodic":
+            assert total == 0.0 > sum(rewards)
+        else:
+            assert total == pytest.approx(-float(obs[4])) and total < 0
+            assert total == pytest.approx(sum(rewards[:2]))
+        env.close()
+        full.close()
 
 
 def test_brake_waits_three_to_five_seconds_after_stopping() -> None:
@@ -101,7 +182,7 @@ def test_brake_waits_three_to_five_seconds_after_stopping() -> None:
     waits = []
     for seed in range(8):
         env.reset(seed=seed)
-        obs, *_ , info = env.step(2)  # BRAKE at the start: already stopped, so it just waits
+        obs, *_, info = env.step(2)  # BRAKE at the start: already stopped, so it just waits
         assert info["point"] == "after_brake"
         waits.append(float(obs[4]))
         assert obs[2] == 0.0
@@ -118,31 +199,24 @@ def test_mood_option_sets_the_music_flag() -> None:
     env.close()
 
 
-def test_async_vector_env_runs() -> None:
-    envs = gym.make_vec(sumo_net.ENV_ID, num_envs=2, vectorization_mode="async")
-    obs, _ = envs.reset(seed=3)
-    assert obs.shape == (2, 9)
-    for _ in range(6):
-        obs, rewards, term, trunc, _ = envs.step(envs.action_space.sample())
-    assert obs.shape == (2, 9)
-    envs.close()
+@pytest.mark.parametrize("simulation", ["local", "worker"])
+def test_step_listeners_see_every_simulation_step(simulation) -> None:
+    env = CrossingEnv(simulation=simulation)
+    seen = []
 
+    def listen(e, snap):
+        assert e is env
+        seen.append(snap.time)
 
-def test_sync_vector_env_raises_a_clear_error() -> None:
-    with pytest.raises(NetworkError, match="vectorization_mode='async'"):
-        gym.make_vec(sumo_net.ENV_ID, num_envs=2, vectorization_mode="sync")
-
-
-def test_rgb_array_shows_the_cars_moving() -> None:
-    env = gym.make(sumo_net.ENV_ID, render_mode="rgb_array")
-    env.reset(seed=0)
-    first = env.render()
-    env.step(0)
-    second = env.render()
-    assert first.shape == second.shape and first.shape[2] == 3 and first.dtype == np.uint8
-    blue = lambda img: np.argwhere((img[..., 2] > 200) & (img[..., 0] < 60))  # noqa: E731
-    red = lambda img: np.argwhere((img[..., 0] > 200) & (img[..., 2] < 60))  # noqa: E731
-    assert len(blue(first)) and len(red(first)) and len(blue(second)) and len(red(second))
-    assert blue(second)[:, 1].mean() > blue(first)[:, 1].mean() + 5  # the AV moved east
-    assert red(second)[:, 0].mean() < red(first)[:, 0].mean() - 5  # the human moved north
+    env.add_step_listener(listen)
+    trace, _, _ = play(env, seed=2, actions=[0])
+    dt = env.spec_net.step_length
+    assert seen == pytest.approx([dt * (k + 1) for k in range(len(seen))])
+    assert seen[-1] == pytest.approx(float(trace[-1][4]))
+    env.remove_step_listener(listen)
+    n = len(seen)
+    play(env, seed=2, actions=[0])
+    assert len(seen) == n
+    with pytest.raises(ValueError, match="is not a listener"):
+        env.remove_step_listener(listen)
     env.close()

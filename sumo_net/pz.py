@@ -1,0 +1,191 @@
+"""The crossing as a PettingZoo `ParallelEnv`: both road users are agents
+(`pip install 'moodcross[pettingzoo]'`).
+
+One parallel step is one simulation step (the spec's `step_length`).
+
+| agent   | actions: `Discrete(3)` | when it is used |
+|---------|------------------------|-----------------|
+| `av`    | 0 FAST, 1 SLOW, 2 BRAKE (as `CrossingEnv`) | only at a decision point: when `infos["av"]["decision"]` is True (after reset, then at mid, stopline, after_brake); ignored on every other step |
+| `human` | 0 FORWARD (towards `forward_speed`), 1 REVERSE (at `reverse_speed`; brakes until stopped first), 2 BRAKE: the paper's three controls | every step |
+
+Both agents observe `CrossingEnv`'s vector (9 values, 8 with `music_aware=False`). Rewards
+follow `reward_mode` as in `CrossingEnv`: the AV's is `CrossingEnv`'s (its own time, -100 on
+a crash, the timeout penalty if it did not finish); the human's is the same for the human
+car (its own completion time). Both agents terminate together when the trial ends (both
+finished, a crash, or the time limit; `infos[agent]["timed_out"]`); a car that finished
+first just waits. `reset(seed=s)` determines the episode; the simulation lives in this
+process or in a worker, as for `CrossingEnv` (`simulation`).
+"""
+
+from __future__ import annotations
+
+import warnings
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.error import ClosedEnvironmentError, ResetNeeded
+from pettingzoo import ParallelEnv
+
+from drivers.base import BRAKE as HUMAN_BRAKE
+from drivers.base import DriverCommand
+from sumo_net.env import REWARD_MODES, action_index, mood_option, observation, observation_space
+from sumo_net.env_worker import RemoteTrial, open_trial
+from sumo_net.errors import NetworkError
+from sumo_net.spec import NetworkSpec
+from sumo_net.trial import ACTIONS, network_spec
+from sumo_net.world import Snapshot
+
+HUMAN_ACTIONS = ("FORWARD", "REVERSE", "BRAKE")
+
+
+class CrossingParallelEnv(ParallelEnv):
+    metadata = {"name": "moodcross_crossing_v0", "render_modes": ["rgb_array"],
+                "render_fps": 10, "is_parallelizable": True}
+
+    def __init__(self, network: NetworkSpec | str | None = None, music_aware: bool = True,
+                 reward_mode: str = "episodic", forward_speed: float | None = None,
+                 reverse_speed: float = 2.0, brake_wait_from: str = "stop",
+                 render_mode: str | None = None, simulation: str = "auto") -> None:
+        self._trial: Any = None
+        if reward_mode not in REWARD_MODES:
+            raise NetworkError(f"reward_mode must be one of {', '.join(REWARD_MODES)} "
+                               f"(got {reward_mode!r})")
+        if render_mode not in (None, "rgb_array"):
+            raise NetworkError(f"render_mode must be None or 'rgb_array' (got {render_mode!r})")
+        self.spec_net = spec = network_spec(network)
+        self.reward_mode, self.render_mode = reward_mode, render_mode
+        self.metadata = {**self.metadata, "render_fps": round(1.0 / spec.step_length)}
+        speed = spec.human.max_speed if forward_speed is None else float(forward_speed)
+        self._commands = (DriverCommand.forward(speed), DriverCommand.reverse(reverse_speed),
+                          HUMAN_BRAKE)
+        self.possible_agents = ["av", "human"]
+        self.agents: list[str] = []
+        box = observation_space(spec, music_aware)
+        self._box = box
+        self.observation_spaces = {a: box for a in self.possible_agents}
+        self.action_spaces = {a: spaces.Discrete(3) for a in self.possible_agents}
+        self._rng: np.random.Generator | None = None
+        self._renderer: Any = None
+        self._snap: Snapshot | None = None
+        # the human's commands come from the agent: the driver plugin is never asked
+        self._trial = open_trial(simulation, spec=spec, driver="mood",
+                                 brake_wait_from=brake_wait_from)
+        self._remote = isinstance(self._trial, RemoteTrial)
+
+    def observation_space(self, agent: str) -> spaces.Space:
+        return self.observation_spaces[agent]
+
+    def action_space(self, agent: str) -> spaces.Space:
+        return self.action_spaces[agent]
+
+    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None):
+        if self._trial is None:
+            raise ClosedEnvironmentError("reset() called after close()")
+        options = dict(options or {})
+        unknown = sorted(set(options) - {"mood"})
+        if unknown:  # refusing them would fail pettingzoo's own API test, which passes one
+            warnings.warn(f"unknown reset option {', '.join(map(repr, unknown))} ignored; "
+                          "valid: 'mood'", stacklevel=2)
+        mood = mood_option({"mood": options["mood"]} if "mood" in options else None)
+        if seed is not None or self._rng is None:
+            self._rng = np.random.default_rng(seed)
+        snap, mood, _ = self._trial.reset(self._rng, mood, seed is not None)
+        if self._remote:
+            self._rng = self._trial.rng
+        self._happy = 1.0 if mood == "happy" else 0.0
+        self._mood = mood
+        self._snap, self._point, self._decision = snap, "start", True
+        self._paid = {"av": 0.0, "human": 0.0}
+        self._last_action: tuple[str, str] | None = None
+        self.agents = list(self.possible_agents)
+        obs = self._observe(snap)
+        return {a: obs for a in self.agents}, self._infos(snap)
+
+    def step(self, actions: dict[str, Any]):
+        if self._trial is None:
+            raise ClosedEnvironmentError("step() called after close()")
+        if not self.agents:
+            raise ResetNeeded("step() called before reset() or after the episode ended")
+        missing = [a for a in self.agents if a not in actions]
+        if missing:
+            raise ValueError(f"actions lack agent(s) {', '.join(missing)}")
+        human = action_index(actions["human"], HUMAN_ACTIONS)
+        av = action_index(actions["av"])
+        before = self._snap
+        assert before is not None
+        if self._decision:
+            self._trial.decide(av)
+            self._last_action = (ACTIONS[av], self._point)
+        snap, point = self._trial.advance_snap(self._commands[human])
+        if self._remote:
+            self._rng = self._trial.rng
+        self._snap = snap
+        self._decision = point is not None and point != "end"
+        if self._decision:
+            self._point = point
+        over = snap.over
+        summary = self._trial.summary() if over else None
+        rewards = self._rewards(before, snap, summary)
+        infos = self._infos(snap)
+        if summary is not None:
+            for a in self.agents:
+                infos[a]["summary"] = summary
+        obs = self._observe(snap)
+        agents = self.agents
+        result = ({a: obs for a in agents}, rewards, {a: over for a in agents},
+                  {a: False for a in agents}, infos)
+        if over:
+            self.agents = []
+        return result
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            return None
+        if self._snap is None:
+            raise ResetNeeded("render() called before reset()")
+        if self._renderer is None:
+            from sumo_net.render import Renderer
+
+            self._renderer = Renderer(self.spec_net)
+        return self._renderer.draw(self._snap, mood=self._mood, action=self._last_action)
+
+    def close(self) -> None:
+        if self._trial is not None:
+            self._trial.close()
+            self._trial = None
+
+    def __del__(self) -> None:
+        self.close()
+
+    # -- internals ---------------------------------------------------------------------------
+
+    def _observe(self, snap: Snapshot) -> np.ndarray:
+        return observation(snap, self._happy, self._box)
+
+    def _infos(self, snap: Snapshot) -> dict[str, dict[str, Any]]:
+        av = {"decision": self._decision, "point": self._point if self._decision else None,
+              "timed_out": snap.timed_out}
+        return {"av": av, "human": {"timed_out": snap.timed_out}}
+
+    def _rewards(self, before: Snapshot, snap: Snapshot,
+                 summary: dict[str, Any] | None) -> dict[str, float]:
+        if summary is None:
+            if self.reward_mode == "episodic":
+                return {"av": 0.0, "human": 0.0}
+            dt = before.time - snap.time
+            rewards = {"av": 0.0 if before.av_done else dt,
+                       "human": 0.0 if before.human_done else dt}
+            for a, r in rewards.items():
+                self._paid[a] += r
+            return rewards
+        penalty = self.spec_net.timeout_penalty
+        crash = 100.0 * float(snap.crashed)
+        totals = {}
+        for agent, key in (("av", "av_time"), ("human", "human_time")):
+            t = summary[key]
+            totals[agent] = -(t if t is not None else snap.time) - crash \
+                - penalty * float(summary[f"{agent}_timed_out"])
+        if self.reward_mode == "dense":
+            return {a: totals[a] - self._paid[a] for a in totals}
+        return totals
