@@ -327,7 +327,8 @@ def action_index(action: Any, names: tuple[str, ...] = ACTIONS) -> int:
     """The action as an int index of `names`, or `InvalidAction` naming what was given (never
     coerced: floats, bools, strings and arrays other than 0-d integer ones are refused)."""
     given = action
-    choices = ", ".join(f"{k} ({name})" for k, name in enumerate(names))
+    named = [f"{k} ({name})" for k, name in enumerate(names)]
+    choices = ", ".join(named[:-1]) + " or " + named[-1]
     if isinstance(action, np.ndarray):
         if action.shape != ():
             raise InvalidAction(f"action must be one integer {choices} "

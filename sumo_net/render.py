@@ -114,8 +114,9 @@ class Renderer:
         """The car's rectangle and its nose triangle (pixels) with its front at `arc`."""
         lane, pos = path.locate(min(max(arc, 0.0), path.length))
         shape, factor = self._shapes[lane]
-        x, y = positionAtShapeOffset(shape, pos * factor)
-        angle = rotationAtShapeOffset(shape, pos * factor)  # radians, mathematical
+        offset = min(pos * factor, polyLength(shape) - 1e-6)  # None exactly at the end
+        x, y = positionAtShapeOffset(shape, offset)
+        angle = rotationAtShapeOffset(shape, offset)  # radians, mathematical
         fx, fy = math.cos(angle), math.sin(angle)
         lx, ly = -fy * vtype.width / 2, fx * vtype.width / 2
         bx, by = x - fx * vtype.length, y - fy * vtype.length
