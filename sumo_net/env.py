@@ -15,8 +15,16 @@ from drivers.registry import load_driver
 from sumo_net.env_worker import RemoteTrial, open_trial
 from sumo_net.errors import NetworkError
 from sumo_net.spec import NetworkSpec
-from sumo_net.trial import (ACTIONS, BRAKE, BRAKE_WAIT, BRAKE_WAIT_FROM, FAST, SLOW,
-                            check_brake_wait_from, network_spec)
+from sumo_net.trial import (
+    ACTIONS,
+    BRAKE,
+    BRAKE_WAIT,
+    BRAKE_WAIT_FROM,
+    FAST,
+    SLOW,
+    check_brake_wait_from,
+    network_spec,
+)
 from sumo_net.world import Snapshot
 
 if TYPE_CHECKING:

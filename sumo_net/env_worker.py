@@ -169,6 +169,8 @@ def serve(conn: Connection) -> None:
             trial.close()
             conn.send(("ok", None, None))
             break
+        # the generator goes back only when it moved (a reset, a BRAKE's wait): ~50 us saved
+        state = None if name == "reset" else trial.rng.bit_generator.state
         try:
             if name == "step":
                 action, record = args
@@ -177,7 +179,8 @@ def serve(conn: Connection) -> None:
                 value: Any = (snap, point, snaps, trial.summary() if snap.over else None)
             else:
                 value = getattr(trial, name)(*args)
-            conn.send(("ok", value, trial.rng))
+            moved = state is None or trial.rng.bit_generator.state != state
+            conn.send(("ok", value, trial.rng if moved else None))
         except Exception as exc:
             conn.send(("err", _portable(exc), trial.rng))
     trial.close()

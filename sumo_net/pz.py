@@ -3,10 +3,12 @@
 
 One parallel step is one simulation step (the spec's `step_length`).
 
-| agent   | actions: `Discrete(3)` | when it is used |
-|---------|------------------------|-----------------|
-| `av`    | 0 FAST, 1 SLOW, 2 BRAKE (as `CrossingEnv`) | only at a decision point: when `infos["av"]["decision"]` is True (after reset, then at mid, stopline, after_brake); ignored on every other step |
-| `human` | 0 FORWARD (towards `forward_speed`), 1 REVERSE (at `reverse_speed`; brakes until stopped first), 2 BRAKE: the paper's three controls | every step |
+- `av`: `Discrete(3)`, 0 FAST, 1 SLOW, 2 BRAKE as in `CrossingEnv`, used only at a decision
+  point, i.e. when `infos["av"]["decision"]` is True (after reset, then at mid, stopline,
+  after_brake); the AV's action on every other step is ignored (any valid action will do).
+- `human`: `Discrete(3)`, the paper's three controls, used every step: 0 FORWARD (towards
+  `forward_speed`, default the human's max speed), 1 REVERSE (at `reverse_speed`; it brakes
+  until stopped first), 2 BRAKE.
 
 Both agents observe `CrossingEnv`'s vector (9 values, 8 with `music_aware=False`). Rewards
 follow `reward_mode` as in `CrossingEnv`: the AV's is `CrossingEnv`'s (its own time, -100 on

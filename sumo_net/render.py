@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import os
+from typing import Any
 
 import numpy as np
 import sumolib
@@ -195,7 +196,7 @@ class Window:
         self._pygame = pygame
         pygame.display.init()
         self._title = title
-        self._screen = None
+        self._screen: Any = None
         self._clock = pygame.time.Clock()
 
     def show(self, frame: np.ndarray, fps: float) -> None:

@@ -41,7 +41,8 @@ def test_rgb_array_list_has_one_frame_per_simulation_step(simulation) -> None:
     assert all(f.shape == frames[0].shape and f.dtype == np.uint8 for f in frames)
     assert frames[0].shape[2] == 3
     # consecutive frames differ while the cars move; the AV moves east, the human north
-    assert sum(not np.array_equal(a, b) for a, b in zip(frames, frames[1:])) >= steps - 1
+    changed = sum(not np.array_equal(a, b) for a, b in zip(frames, frames[1:], strict=False))
+    assert changed >= steps - 1
     assert blue(frames[20])[:, 1].mean() > blue(frames[0])[:, 1].mean() + 5
     assert red(frames[20])[:, 0].mean() < red(frames[0])[:, 0].mean() - 5
     assert env.render() == []  # render() hands the frames over once
