@@ -1,10 +1,10 @@
 """Frames of the crossing without a display, and a pygame window for `render_mode="human"`.
 
 The map (every lane of the network at its width, lane borders, stop lines, both routes and
-the conflict point) is drawn once with Pillow; each frame draws the two cars on a copy (the
-human's car red, the AV blue, as in the paper's figure 1; a white nose shows the heading)
-and a side panel: time, music, both speeds, the AV's last action and its decision point, a
-legend, and a crash banner.
+the conflict point) is drawn once with Pillow, whole and zoomed on the junction; each frame
+draws the two cars on copies (the human's car red, the AV blue, as in the paper's figure 1;
+a white nose shows the heading) and a side panel: time, music, both speeds, the AV's last
+action and its decision point, and a crash banner; a legend sits on the map.
 """
 
 from __future__ import annotations
@@ -37,11 +37,22 @@ def require_pygame() -> None:
                                      "pip install 'moodcross[viz]' (pygame-ce)")
 
 
-class Renderer:
-    """Draws `Snapshot`s of one network as RGB arrays of shape (size, size + panel, 3)."""
+class _View:
+    """A window onto the network: world metres -> pixels of a `width` x `height` image."""
 
-    def __init__(self, spec: NetworkSpec, size: int = 480, panel: int = 240,
-                 margin: float = 5.0) -> None:
+    def __init__(self, x0: float, y1: float, scale: float, width: int, height: int) -> None:
+        self.x0, self.y1, self.scale, self.width, self.height = x0, y1, scale, width, height
+
+    def px(self, x: float, y: float) -> tuple[float, float]:
+        return (x - self.x0) * self.scale, (self.y1 - y) * self.scale
+
+
+class Renderer:
+    """Draws `Snapshot`s of one network as RGB arrays of shape (size, size + panel, 3): the
+    map of both routes (left), and a panel (right) with the state and a zoom on the junction."""
+
+    def __init__(self, spec: NetworkSpec, size: int = 480, panel: int = 256,
+                 margin: float = 8.0, zoom_radius: float = 22.0) -> None:
         self.spec = spec
         net = sumolib.net.readNet(str(spec.net_file), withInternal=True)
         lanes = [lane for edge in net.getEdges(withInternal=True) for lane in edge.getLanes()]
@@ -49,70 +60,80 @@ class Renderer:
         self._shapes = {lane.getID(): (lane.getShape(),
                                        polyLength(lane.getShape()) / lane.getLength())
                         for lane in lanes}
-        xs = [x for lane in lanes for x, _ in lane.getShape()]
-        ys = [y for lane in lanes for _, y in lane.getShape()]
-        self.x0, self.y1 = min(xs) - margin, max(ys) + margin
+        ours = [self._shapes[lane][0] for lane in (*spec.av_path.lanes, *spec.human_path.lanes)]
+        xs = [x for shape in ours for x, _ in shape]
+        ys = [y for shape in ours for _, y in shape]
         span = max(max(xs) - min(xs), max(ys) - min(ys)) + 2 * margin
-        self.scale = size / span  # pixels per metre
+        cx, cy = (max(xs) + min(xs)) / 2, (max(ys) + min(ys)) / 2
         self.size, self.panel = size, panel
+        self.main = _View(cx - span / 2, cy + span / 2, size / span, size, size)
+        self.conflict = self._point(spec.av_path, spec.av_conflict)
+        inset = panel - 24
+        self.zoom = _View(self.conflict[0] - zoom_radius, self.conflict[1] + zoom_radius,
+                          inset / (2 * zoom_radius), inset, inset)
+        self.inset_at = (size + 12, size - inset - 12)
         self.font = ImageFont.load_default(size=15)
         self.small = ImageFont.load_default(size=12)
-        self.background = self._draw_map(net, lanes)
+        self._main_map = self._draw_map(self.main, lanes)
+        self._zoom_map = self._draw_map(self.zoom, lanes)
+        self.background = Image.new("RGB", (size + panel, size), PANEL)
+        self.background.paste(self._main_map, (0, 0))
+        draw = ImageDraw.Draw(self.background)
+        self._legend(draw)
+        x, y = self.inset_at
+        draw.text((x, y - 18), f"junction, {2 * zoom_radius:.0f} m across", font=self.small,
+                  fill=DIM)
 
-    def _px(self, x: float, y: float) -> tuple[float, float]:
-        return (x - self.x0) * self.scale, (self.y1 - y) * self.scale
+    def _line(self, draw: ImageDraw.ImageDraw, view: _View, shape, colour,
+              width_m: float) -> None:
+        width = max(1, round(width_m * view.scale))
+        draw.line([view.px(x, y) for x, y in shape], fill=colour, width=width, joint="curve")
 
-    def _line(self, draw: ImageDraw.ImageDraw, shape, colour, width_m: float) -> None:
-        width = max(1, round(width_m * self.scale))
-        draw.line([self._px(x, y) for x, y in shape], fill=colour, width=width, joint="curve")
-
-    def _draw_map(self, net, lanes) -> Image.Image:
-        image = Image.new("RGB", (self.size + self.panel, self.size), GRASS)
+    def _draw_map(self, view: _View, lanes) -> Image.Image:
+        image = Image.new("RGB", (view.width, view.height), GRASS)
         draw = ImageDraw.Draw(image)
         for lane in lanes:
-            self._line(draw, lane.getShape(), ROAD, lane.getWidth())
+            self._line(draw, view, lane.getShape(), ROAD, lane.getWidth())
         for lane in lanes:
             if lane.getEdge().isSpecial():
                 continue
             shape, half = lane.getShape(), lane.getWidth() / 2
             for side in (-half, half):
-                self._line(draw, move2side(shape, side), BORDER, 0.15)
-            if lane.getOutgoing() and lane.getEdge().getToNode().getType() != "dead_end":
-                # stop line: across the lane's end
+                self._line(draw, view, move2side(shape, side), BORDER, 0.15)
+            if lane.getOutgoing():
+                # stop line: across the lane's end, where it meets the junction
                 (ax, ay), (bx, by) = shape[-2], shape[-1]
                 d = math.hypot(bx - ax, by - ay) or 1.0
                 nx, ny = -(by - ay) / d * half, (bx - ax) / d * half
-                self._line(draw, [(bx + nx, by + ny), (bx - nx, by - ny)], TEXT, 0.5)
+                self._line(draw, view, [(bx + nx, by + ny), (bx - nx, by - ny)], TEXT, 0.5)
         spec = self.spec
         for path, colour in ((spec.av_path, AV_BLUE), (spec.human_path, HUMAN_RED)):
             for lane_id in path.lanes:
-                self._line(draw, self._shapes[lane_id][0], _mix(colour, ROAD, 0.35), 0.4)
-        cx, cy = self._px(*self._point(spec.av_path, spec.av_conflict))
-        r = max(3.0, 1.2 * self.scale)
+                self._line(draw, view, self._shapes[lane_id][0], _mix(colour, ROAD, 0.35), 0.4)
+        cx, cy = view.px(*self.conflict)
+        r = max(3.0, 1.0 * view.scale)
         draw.line([(cx - r, cy - r), (cx + r, cy + r)], fill=CRASH, width=2)
         draw.line([(cx - r, cy + r), (cx + r, cy - r)], fill=CRASH, width=2)
-        draw.rectangle([self.size, 0, self.size + self.panel, self.size], fill=PANEL)
-        self._legend(draw)
         return image
 
     def _legend(self, draw: ImageDraw.ImageDraw) -> None:
-        x, y = self.size + 14, self.size - 92
-        draw.text((x, y), "legend", font=self.small, fill=DIM)
+        x, y = 8, self.size - 84
+        draw.rectangle([x - 4, y - 4, x + 186, self.size - 6], fill=PANEL)
         for k, (colour, label) in enumerate(((AV_BLUE, "AV (the agent)"),
                                              (HUMAN_RED, "human car (driver model)"),
                                              (CRASH, "conflict point / crash"))):
-            yy = y + 18 + 18 * k
+            yy = y + 18 * k
             draw.rectangle([x, yy + 2, x + 16, yy + 12], fill=colour)
             draw.text((x + 24, yy), label, font=self.small, fill=TEXT)
-        draw.text((x, y + 74), "white nose: heading", font=self.small, fill=DIM)
+        draw.text((x, y + 56), "white nose: heading", font=self.small, fill=DIM)
 
     def _point(self, path: RoutePath, arc: float) -> tuple[float, float]:
         lane, pos = path.locate(min(max(arc, 0.0), path.length))
         shape, factor = self._shapes[lane]
-        return positionAtShapeOffset(shape, pos * factor)
+        return positionAtShapeOffset(shape, min(pos * factor, polyLength(shape) - 1e-6))
 
     def _car(self, path: RoutePath, vtype: VehicleSpec, arc: float):
-        """The car's rectangle and its nose triangle (pixels) with its front at `arc`."""
+        """The car's rectangle and its nose triangle (metres) with its front at `arc`."""
         lane, pos = path.locate(min(max(arc, 0.0), path.length))
         shape, factor = self._shapes[lane]
         offset = min(pos * factor, polyLength(shape) - 1e-6)  # None exactly at the end
@@ -125,60 +146,65 @@ class Renderer:
         body = [(x + lx, y + ly), (x - lx, y - ly), (bx - lx, by - ly), (bx + lx, by + ly)]
         tip = [(x, y), (x - fx * nose + lx * 0.8, y - fy * nose + ly * 0.8),
                (x - fx * nose - lx * 0.8, y - fy * nose - ly * 0.8)]
-        return [self._px(*p) for p in body], [self._px(*p) for p in tip]
+        return body, tip
 
     def draw(self, snap: Snapshot, mood: str, action: tuple[str, str] | None) -> np.ndarray:
         """A frame of this snapshot; `action` is the AV's last (action, decision point)."""
-        image = self.background.copy()
-        draw = ImageDraw.Draw(image)
         spec = self.spec
-        cars = ((snap.av_pos + spec.av_conflict, snap.av_done, spec.av_path, spec.av, AV_BLUE),
+        cars = []
+        for arc, done, path, vtype, colour in (
+                (snap.av_pos + spec.av_conflict, snap.av_done, spec.av_path, spec.av, AV_BLUE),
                 (snap.human_pos + spec.human_conflict, snap.human_done, spec.human_path,
-                 spec.human, HUMAN_RED))
-        centres = []
-        for arc, done, path, vtype, colour in cars:
-            body, tip = self._car(path, vtype, arc)
-            # a finished car has left the network: an outline at its route's end
-            draw.polygon(body, fill=None if done else colour, outline=colour if done else
-                         (0, 0, 0))
-            if not done:
-                draw.polygon(tip, fill=(255, 255, 255))
-            centres.append(np.mean(body, axis=0))
-        if snap.crashed:
-            cx, cy = np.mean(centres, axis=0)
-            r = max(8.0, 3.0 * self.scale)
+                 spec.human, HUMAN_RED)):
+            cars.append((*self._car(path, vtype, arc), done, colour))
+        image = self.background.copy()
+        zoom = self._zoom_map.copy()
+        for view, target in ((self.main, image), (self.zoom, zoom)):
+            self._cars(ImageDraw.Draw(target), view, cars, snap.crashed)
+        image.paste(zoom, self.inset_at)
+        self._panel(ImageDraw.Draw(image), snap, mood, action)
+        return np.asarray(image)
+
+    def _cars(self, draw: ImageDraw.ImageDraw, view: _View, cars, crashed: bool) -> None:
+        bodies = [[view.px(*p) for p in body] for body, *_ in cars]
+        if crashed:  # under the cars, so that both stay visible
+            cx, cy = np.mean([np.mean(b, axis=0) for b in bodies], axis=0)
+            r = max(8.0, 2.5 * view.scale)
             star = [(cx + (r if k % 2 == 0 else r / 2.2) * math.cos(k * math.pi / 8),
                      cy + (r if k % 2 == 0 else r / 2.2) * math.sin(k * math.pi / 8))
                     for k in range(16)]
             draw.polygon(star, fill=CRASH, outline=(200, 0, 0))
-        self._panel(draw, snap, mood, action)
-        return np.asarray(image)
+        for corners, (_, tip, done, colour) in zip(bodies, cars, strict=True):
+            # a finished car has left the network: an outline at its route's end
+            draw.polygon(corners, fill=None if done else colour,
+                         outline=colour if done else (0, 0, 0))
+            if not done:
+                draw.polygon([view.px(*p) for p in tip], fill=(255, 255, 255))
 
     def _panel(self, draw: ImageDraw.ImageDraw, snap: Snapshot, mood: str,
                action: tuple[str, str] | None) -> None:
         x, f = self.size + 14, self.font
-        draw.text((x, 12), self.spec.name, font=self.small, fill=DIM)
-        draw.text((x, 32), f"t = {snap.time:5.1f} s", font=f, fill=TEXT)
-        draw.text((x, 56), "music:", font=f, fill=TEXT)
-        draw.text((x + 62, 56), mood, font=f, fill=MOOD_COLOUR.get(mood, TEXT))
+        draw.text((x, 10), self.spec.name, font=self.small, fill=DIM)
+        draw.text((x, 28), f"t = {snap.time:5.1f} s", font=f, fill=TEXT)
+        draw.text((x, 50), "music:", font=f, fill=TEXT)
+        draw.text((x + 62, 50), mood, font=f, fill=MOOD_COLOUR.get(mood, TEXT))
         rows = (("AV", snap.av_speed, snap.av_done, AV_BLUE),
                 ("human", snap.human_speed, snap.human_done, HUMAN_RED))
         for k, (name, speed, done, colour) in enumerate(rows):
-            y = 88 + 24 * k
+            y = 78 + 22 * k
             draw.rectangle([x, y + 3, x + 12, y + 15], fill=colour)
             state = "finished" if done else f"{speed:5.1f} m/s"
             draw.text((x + 20, y), f"{name:6s} {state}", font=f, fill=TEXT)
         if action is None:
-            text = "AV action: (none yet)"
+            draw.text((x, 128), "AV action: none yet", font=f, fill=TEXT)
         else:
-            text = f"AV action: {action[0]}"
-            draw.text((x, 166), f"decided at: {action[1]}", font=f, fill=TEXT)
-        draw.text((x, 142), text, font=f, fill=TEXT)
+            draw.text((x, 128), f"AV action: {action[0]}", font=f, fill=TEXT)
+            draw.text((x, 148), f"decided at: {action[1]}", font=f, fill=TEXT)
         if snap.crashed:
-            draw.rectangle([self.size + 8, 200, self.size + self.panel - 8, 236], fill=CRASH)
-            draw.text((x + 4, 208), "CRASH", font=f, fill=(160, 0, 0))
+            draw.rectangle([self.size + 8, 172, self.size + self.panel - 8, 198], fill=CRASH)
+            draw.text((x + 4, 176), "CRASH", font=f, fill=(160, 0, 0))
         elif snap.timed_out:
-            draw.text((x, 208), "time limit reached", font=f, fill=CRASH)
+            draw.text((x, 176), "time limit reached", font=f, fill=CRASH)
 
 
 def _mix(a: tuple[int, int, int], b: tuple[int, int, int], w: float) -> tuple[int, ...]:

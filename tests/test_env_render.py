@@ -118,7 +118,7 @@ def test_human_mode_opens_a_window_headless(monkeypatch) -> None:
     env.reset(seed=0)
     env.step(0)
     surface = pygame.display.get_surface()
-    assert surface is not None and surface.get_size() == (MAP + 240, MAP)
+    assert surface is not None and surface.get_size() == (MAP + 256, MAP)
     assert env.render() is None
     env.close()
     assert not pygame.display.get_init()
