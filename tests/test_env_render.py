@@ -13,12 +13,21 @@ pytestmark = pytest.mark.usefixtures("no_world_left_open")
 MAP = 480  # the map is the frame's left square; the panel is to its right
 
 
+def on_map(img):
+    """The map without its legend (bottom left) and without the panel."""
+    img = img[:, :MAP].copy()
+    img[MAP - 92:, :200] = 0
+    return img
+
+
 def blue(img):
-    return np.argwhere((img[:, :MAP, 2] > 200) & (img[:, :MAP, 0] < 60))
+    img = on_map(img)
+    return np.argwhere((img[..., 2] > 200) & (img[..., 0] < 60))
 
 
 def red(img):
-    return np.argwhere((img[:, :MAP, 0] > 200) & (img[:, :MAP, 2] < 60) & (img[:, :MAP, 1] < 60))
+    img = on_map(img)
+    return np.argwhere((img[..., 0] > 200) & (img[..., 2] < 60) & (img[..., 1] < 60))
 
 
 def yellow_pixels(img) -> int:
