@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import os
 import pickle
+import signal
 import socket
 import subprocess
 import sys
@@ -91,7 +92,12 @@ class RemoteTrial:
             self._conn.send((name, args))
             status, value, rng = self._conn.recv()
         except (EOFError, OSError):
-            code = self._proc.poll() if self._proc is not None else None
+            code = None
+            if self._proc is not None:
+                try:
+                    code = self._proc.wait(timeout=5.0)
+                except subprocess.TimeoutExpired:
+                    pass
             self.close()
             raise NetworkError(f"the env's worker process died (exit code {code})") from None
         if rng is not None:
@@ -187,6 +193,9 @@ def serve(conn: Connection) -> None:
 
 
 def main() -> None:
+    # Ctrl-C is for the parent (a notebook's interrupt must not kill its envs' workers); the
+    # worker ends when the parent closes it or goes away.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     conn = Connection(int(sys.argv[1]))
     conn.send(("ready", None, None))  # the parent waits for this before its first call
     try:

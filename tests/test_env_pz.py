@@ -73,3 +73,14 @@ def test_av_actions_between_decisions_are_ignored() -> None:
         k += 1
     assert all(np.array_equal(x, y) for x, y in zip(first[1], trace, strict=True))
     env.close()
+
+
+def test_rgb_array_frame_of_the_pettingzoo_env() -> None:
+    env = CrossingParallelEnv(render_mode="rgb_array")
+    env.reset(seed=0)
+    first = env.render()
+    for _ in range(30):
+        env.step({"av": 0, "human": 0})
+    later = env.render()
+    assert first.shape == later.shape == (480, 736, 3) and not np.array_equal(first, later)
+    env.close()

@@ -202,3 +202,14 @@ def test_worker_errors_arrive_as_the_same_type_and_message(bad) -> None:
     assert type(worker.value) is type(local.value)
     assert str(worker.value) == str(local.value)
     assert open_world() is None
+
+
+def test_a_worker_that_dies_gives_one_clear_error() -> None:
+    first = CrossingEnv()
+    env = CrossingEnv()
+    env.reset(seed=0)
+    env._trial._proc.kill()
+    with pytest.raises(NetworkError, match=r"the env's worker process died \(exit code -9\)"):
+        env.step(0)
+    env.close()
+    first.close()
