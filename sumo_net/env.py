@@ -232,7 +232,9 @@ class CrossingEnv(gym.Env):
             reward = summary["reward"] - self._paid if self.reward_mode == "dense" \
                 else summary["reward"]
         elif self.reward_mode == "dense":
-            reward = before.time - snap.time  # the AV has not finished (that ends the trial)
+            # a step ends early only at a decision point, while the AV still drives: the AV's
+            # time so far is the trial's time; the last step settles the rest
+            reward = before.time - snap.time
             self._paid += reward
         else:
             reward = 0.0
