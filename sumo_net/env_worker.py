@@ -59,6 +59,7 @@ class RemoteTrial:
     def __init__(self, **kwargs: Any) -> None:
         self._proc: subprocess.Popen[bytes] | None = None
         self._conn: Connection | None = None
+        self._owner = os.getpid()  # a forked copy of this object must not close the worker
         self.rng: np.random.Generator | None = None
         ours, theirs = socket.socketpair()
         env = dict(os.environ)
@@ -128,6 +129,8 @@ class RemoteTrial:
     def close(self) -> None:
         conn, proc = self._conn, self._proc
         self._conn = self._proc = None
+        if os.getpid() != self._owner:
+            return
         if conn is not None:
             try:
                 conn.send(("close", ()))

@@ -7,7 +7,7 @@ import pytest
 
 pytest.importorskip("pettingzoo")  # an optional extra; the test extra installs it
 
-from pettingzoo.test import parallel_api_test  # noqa: E402
+from pettingzoo.test import parallel_api_test, parallel_seed_test  # noqa: E402
 
 from sumo_net.pz import CrossingParallelEnv  # noqa: E402
 
@@ -19,6 +19,11 @@ def test_pettingzoo_parallel_api_test_passes() -> None:
     with pytest.warns(UserWarning, match="unknown reset option 'options' ignored"):
         parallel_api_test(env, num_cycles=400)
     env.close()
+
+
+def test_pettingzoo_seed_test_passes() -> None:
+    """Two envs (the second in a worker) with one seed play the same episodes."""
+    parallel_seed_test(CrossingParallelEnv)
 
 
 def run(env, seed, human, av):

@@ -26,10 +26,12 @@ def headless(monkeypatch) -> None:
     monkeypatch.setenv("SDL_AUDIODRIVER", "dummy")
 
 
-@pytest.mark.parametrize("aware", [True, False])
-def test_gymnasium_check_env_on_gym_make_with_the_render_check(aware: bool) -> None:
+@pytest.mark.parametrize(("aware", "simulation"),
+                         [(True, "auto"), (False, "auto"), (True, "worker")])
+def test_gymnasium_check_env_on_gym_make_with_the_render_check(aware, simulation) -> None:
     """check_env re-makes the env for every render mode while the first is open."""
-    env = gym.make(sumo_net.ENV_ID, music_aware=aware)
+    env = gym.make(sumo_net.ENV_ID, music_aware=aware, simulation=simulation)
+    assert env.unwrapped.simulation == ("local" if simulation == "auto" else "worker")
     assert env.observation_space.shape == ((9,) if aware else (8,))
     with warnings.catch_warnings():
         warnings.simplefilter("error")
