@@ -215,3 +215,24 @@ def test_a_worker_that_dies_gives_one_clear_error() -> None:
         env.step(0)
     env.close()
     first.close()
+
+
+def test_sumo_refusing_the_network_leaves_nothing_open(tmp_path) -> None:
+    """A failure inside SUMO's start, in-process and in a worker: the same error, nothing
+    left open, and the next gym.make gets the in-process simulation."""
+    from sumo_net.spec import load_network
+
+    crossing = load_network()
+    net = tmp_path / "crossing.net.xml"
+    net.write_text(crossing.net_file.read_text())
+    spec = load_network(net, av_route=["W2C", "C2E"], human_route=["S2C", "C2N"])
+    net.write_text(crossing.net_file.read_text()[:3000])  # broken after validation
+    errors = []
+    for simulation in ("local", "worker"):
+        with pytest.raises(NetworkError, match="SUMO refused the network: .+") as info:
+            gym.make(sumo_net.ENV_ID, network=spec, simulation=simulation)
+        errors.append(str(info.value))
+    assert errors[0] == errors[1] and open_world() is None
+    env = gym.make(sumo_net.ENV_ID)
+    assert env.unwrapped.simulation == "local"
+    env.close()
