@@ -13,6 +13,7 @@ while it approaches the point where the two routes cross, zero on it, positive a
 from __future__ import annotations
 
 import enum
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
@@ -22,6 +23,10 @@ import numpy as np
 
 class DriverError(Exception):
     """A user mistake about drivers: unknown name, bad parameter, unreadable replay file."""
+
+
+class NonFiniteCommand(DriverError):
+    """A driver's command was not a `DriverCommand` with a finite speed."""
 
 
 class Mood(str, enum.Enum):  # noqa: UP042 (StrEnum needs Python 3.11)
@@ -88,13 +93,37 @@ class DriverCommand:
     kind: CommandKind
     speed: float = 0.0
 
+    def __post_init__(self) -> None:
+        # NaN would silently become 0 or SUMO's full speed, inf a car teleported to -inf
+        try:
+            finite = math.isfinite(self.speed)
+        except TypeError:
+            finite = False
+        if not finite or not isinstance(self.kind, CommandKind):
+            check_command(self)
+
     @classmethod
     def forward(cls, speed: float) -> DriverCommand:
-        return cls(CommandKind.FORWARD, max(0.0, float(speed)))
+        speed = float(speed)
+        return cls(CommandKind.FORWARD, 0.0 if speed < 0.0 else speed)  # NaN stays NaN
 
     @classmethod
     def reverse(cls, speed: float) -> DriverCommand:
         return cls(CommandKind.REVERSE, abs(float(speed)))
+
+
+def check_command(command: object) -> None:
+    """Raise `NonFiniteCommand` unless `command` is a DriverCommand with a finite speed."""
+    kind = getattr(command, "kind", None)
+    if not isinstance(command, DriverCommand) or not isinstance(kind, CommandKind):
+        raise NonFiniteCommand(f"returned {command!r}, not a DriverCommand")
+    try:
+        if math.isfinite(command.speed):
+            return
+    except TypeError:
+        pass
+    raise NonFiniteCommand(f"returned a {kind.value} command with speed {command.speed!r}; "
+                           "speeds must be finite numbers (m/s)")
 
 
 BRAKE = DriverCommand(CommandKind.BRAKE)

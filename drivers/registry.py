@@ -8,11 +8,14 @@ returns a `Driver` (see `drivers.base`).
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import importlib
 import importlib.metadata
 import inspect
+import typing
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any, cast
 
 import numpy as np
@@ -90,7 +93,12 @@ def load_driver(name: str) -> DriverFactory:
 def make_driver(name: str, params: Mapping[str, Any] | None, rng: np.random.Generator) -> Driver:
     """Load `name`, build one participant's driver, and check it honours the contract."""
     factory = load_driver(name)
-    driver = factory(dict(params or {}), rng)
+    try:
+        driver = factory(dict(params or {}), rng)
+    except DriverError:
+        raise
+    except (Exception, SystemExit) as exc:  # a plugin's bug still gets one line naming it
+        raise DriverError(f"driver {name!r}: its factory raised {_describe_exc(exc)}") from exc
     lacks = [m for m in ("reset", "act") if not callable(getattr(driver, m, None))]
     if lacks:
         raise DriverError(
@@ -99,6 +107,31 @@ def make_driver(name: str, params: Mapping[str, Any] | None, rng: np.random.Gene
             f"and act(view)"
         )
     return driver
+
+
+def _describe_exc(exc: BaseException) -> str:
+    if isinstance(exc, SystemExit):
+        return f"SystemExit (it called sys.exit({exc.code!r}))"
+    return f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+
+
+def input_paths(name: str, params: Mapping[str, Any] | None) -> dict[str, Path]:
+    """The files a driver reads: each parameter its factory declares as a `Path` (through a
+    `parameters` attribute naming its parameter dataclass), given or defaulted."""
+    try:
+        cls = getattr(load_driver(name), "parameters", None)
+    except DriverError:
+        return {}
+    if not (isinstance(cls, type) and dataclasses.is_dataclass(cls)):
+        return {}
+    hints = typing.get_type_hints(cls)
+    out = {}
+    for f in dataclasses.fields(cls):
+        if hints[f.name] is Path:
+            value = (params or {}).get(f.name, f.default)
+            if isinstance(value, (str, Path)) and str(value).strip():
+                out[f.name] = Path(str(value).strip()).expanduser()
+    return out
 
 
 def _import_object(spec: str) -> object:

@@ -32,6 +32,10 @@ EXAMPLE_REPLAY = Path(str(resources.files("drivers") / "data" / "example_replay.
 
 DT_TOLERANCE = 1e-3
 """Largest accepted difference between a row's time step and the simulation step, s."""
+MAX_SPEED = 100.0
+"""Largest speed a replay may command or imply between two positions, m/s (360 km/h)."""
+MAX_VALUE = 1e6
+"""Largest accepted time (s) or position (m) in a replay file."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -103,13 +107,24 @@ def read_recording(path: Path) -> Recording:
                 ) from None
             if not math.isfinite(value):
                 raise DriverError(f"{path}:{line}: column {name!r} is not finite ({row[i]!r})")
+            limit = MAX_SPEED if name == "speed" else MAX_VALUE
+            if abs(value) > limit:
+                raise DriverError(f"{path}:{line}: column {name!r} is out of range ({value:g};"
+                                  f" allowed -{limit:g} to {limit:g})")
             cells.append(value)
         t, value = cells
+        if not times and abs(t) > DT_TOLERANCE:
+            raise DriverError(f"{path}:{line}: the first row's time is {t:g} s; a replay "
+                              "starts at time 0 (the trial's first step)")
         if times and t <= times[-1]:
             raise DriverError(
                 f"{path}:{line}: time {t:g} s is not after the previous row's "
                 f"{times[-1]:g} s; times must increase"
             )
+        if times and column == "position" and abs(value - values[-1]) > MAX_SPEED * (
+                t - times[-1]):
+            raise DriverError(f"{path}:{line}: position jumps {value - values[-1]:g} m in "
+                              f"{t - times[-1]:g} s, faster than {MAX_SPEED:g} m/s")
         times.append(t)
         values.append(value)
         lines.append(line)
@@ -178,3 +193,6 @@ def make_replay_driver(params: Mapping[str, Any], rng: np.random.Generator) -> R
     """
     p = parse_params(ReplayParams, params, driver="replay")
     return ReplayDriver(read_recording(p.file))
+
+
+make_replay_driver.parameters = ReplayParams  # type: ignore[attr-defined]  # its file is an input

@@ -57,17 +57,35 @@ def cmd_run(args: argparse.Namespace) -> int:
 def cmd_report(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from moodcross.errors import MoodcrossError
     from moodcross.report import write_report
 
-    out = write_report(Path(args.run_dir))
+    run_dir = Path(args.run_dir)
+    if not run_dir.is_dir():
+        raise MoodcrossError(f"{run_dir}: no such run directory")
+    try:
+        out = write_report(run_dir)
+    except OSError as exc:  # report/ is a file, or the run directory is read-only
+        raise MoodcrossError(f"{exc.filename or run_dir / 'report'}: cannot write the report: "
+                             f"{exc.strerror or exc}") from None
     print(f"report written to {out / 'report.md'}")
     return 0
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return f"moodcross {version('moodcross')}"
+    except PackageNotFoundError:
+        return "moodcross (not installed)"
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="moodcross",
         description="Rerun the mood-inducing-music driving study on a SUMO crossing.")
+    parser.add_argument("--version", action="version", version=_version())
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     run = sub.add_parser("run", help="run the study (default: the paper's full study)")
@@ -108,13 +126,15 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    args.argv = ["moodcross", *(sys.argv[1:] if argv is None else argv)]
     try:
         return int(args.func(args))
     except Exception as exc:
         if not _is_user_error(exc):
             raise
-        print(f"moodcross: error: {exc}", file=sys.stderr)
-        return 2
+        code = getattr(exc, "exit_code", None)  # a run stopped by a signal: 128 + signal
+        print(f"moodcross: {'' if code else 'error: '}{exc}", file=sys.stderr)
+        return int(code or 2)
     except KeyboardInterrupt:
         print("moodcross: interrupted", file=sys.stderr)
         return 130

@@ -34,6 +34,7 @@ FIRST_MODELS = ("balanced", "unaware", "aware")
 TARGETS = ("mc", "td")
 BACKENDS = ("process", "ray")
 DEFAULT_CONFIG_FILE = Path(__file__).with_name("default_config.toml")  # the defaults, commented
+MAX_SEED = 2**63 - 1  # TOML's largest integer: config.toml must hold the seed
 
 
 def _fail(key: str, rule: str, value: object) -> NoReturn:
@@ -42,7 +43,7 @@ def _fail(key: str, rule: str, value: object) -> NoReturn:
 
 def _check(obj: object, key: str, kind: type, low: float | None = None,
            high: float | None = None, choices: tuple[str, ...] = ()) -> None:
-    """Type, then range: ints `>= low`, floats in `(low, high]` (stored as float so that
+    """Type, then range: ints in `[low, high]`, floats in `(low, high]` (stored as float so that
     1 and 1.0 compare and round-trip alike), strings non-empty or one of `choices`."""
     name = key.rpartition(".")[2]
     value = getattr(obj, name)
@@ -53,6 +54,8 @@ def _check(obj: object, key: str, kind: type, low: float | None = None,
                     str: "a string"}[kind], value)
     if kind is int and low is not None and value < low:
         _fail(key, f">= {low:g}", value)
+    if kind is int and high is not None and value > high:
+        _fail(key, f"<= {high:g}", value)
     if kind is float:
         if not (math.isfinite(value) and low < value <= high):  # type: ignore[operator]
             _fail(key, f"in ({low:g}, {high:g}]", value)
@@ -134,12 +137,12 @@ class AgentSettings:
 
     def __post_init__(self) -> None:
         _check(self, "agent.gamma", float, 0.0, 1.0)
-        _check(self, "agent.hidden", int, 1)
+        _check(self, "agent.hidden", int, 1, 4096)
         _check(self, "agent.learning_rate", float, 0.0, 1.0)
-        _check(self, "agent.replay_trials", int, 1)
-        _check(self, "agent.iterations", int, 0)
+        _check(self, "agent.replay_trials", int, 1, 100_000)
+        _check(self, "agent.iterations", int, 0, 100_000)
         _check(self, "agent.target", str, choices=TARGETS)
-        _check(self, "agent.target_sync", int, 1)
+        _check(self, "agent.target_sync", int, 1, 1_000_000)
         _check(self, "agent.shared_init", bool)
 
 
@@ -170,13 +173,13 @@ class StudyConfig:
     agent: AgentSettings = field(default_factory=AgentSettings)
 
     def __post_init__(self) -> None:
-        _check(self, "seed", int, 0)
-        _check(self, "participants", int, 1)
-        _check(self, "blocks", int, 2)
+        _check(self, "seed", int, 0, MAX_SEED)
+        _check(self, "participants", int, 1, 10_000)
+        _check(self, "blocks", int, 2, 10_000)
         if self.blocks % 2:
             raise ConfigError(f"'blocks' must be even, as happy and sad blocks alternate "
                               f"(got {self.blocks})")
-        _check(self, "trials_per_block", int, 1)
+        _check(self, "trials_per_block", int, 1, 10_000)
         _check(self, "explore_blocks", int, 1)
         if self.explore_blocks >= self.blocks:
             raise ConfigError(f"'explore_blocks' must be < 'blocks' (got explore_blocks="
@@ -186,8 +189,8 @@ class StudyConfig:
                 "exploitation trials (blocks - explore_blocks) * trials_per_block must be even"
                 f" to split into an unaware and an aware half (got ({self.blocks} - "
                 f"{self.explore_blocks}) * {self.trials_per_block} = {self.exploit_trials})")
-        _check(self, "warmup_trials", int, 0)
-        _check(self, "songs_per_mood", int, 1)
+        _check(self, "warmup_trials", int, 0, 10_000)
+        _check(self, "songs_per_mood", int, 1, 10_000)
         _check(self, "train_during_exploitation", bool)
         _check(self, "first_mood", str, choices=FIRST_MOODS)
         _check(self, "first_model", str, choices=FIRST_MODELS)
@@ -211,9 +214,11 @@ class RunSettings:
     resume: bool = False  # continue the run in `out`, skipping finished participants
     force: bool = False  # replace an existing run directory instead of refusing
     quiet: bool = False  # no progress output
+    config_file: Path | None = None  # the --config file: its folder is never --force'd
+    command: tuple[str, ...] = ()  # the command line, for the manifest
 
     def __post_init__(self) -> None:
-        _check(self, "workers", int, 0)
+        _check(self, "workers", int, 0, 1024)
         _check(self, "backend", str, choices=BACKENDS)
         if self.ray_address is not None and self.backend != "ray":
             raise ConfigError("'ray_address' is only used with backend 'ray' "
@@ -268,12 +273,33 @@ def parse_config(text: str, *, source: str = "config.toml",
     except ConfigError as exc:
         raise ConfigError(f"{source}: {exc}") from None
     spec = config.network.spec
-    is_path = spec.endswith((".toml", ".xml")) or "/" in spec or os.sep in spec
-    if base_dir is not None and is_path and not os.path.isabs(spec):
+    if base_dir is not None and looks_like_path(spec) and not os.path.isabs(spec):
         # a config file and the networks beside it move together; the cwd is irrelevant
         spec = os.path.normpath(Path(base_dir).absolute() / spec)
         config = replace(config, network=replace(config.network, spec=spec))
+    if base_dir is not None and config.driver.params:
+        params = resolve_driver_paths(config.driver.name, dict(config.driver.params), base_dir)
+        config = replace(config, driver=replace(config.driver, params=params))
     return config
+
+
+def looks_like_path(value: str) -> bool:
+    """A network given as a path (a separator or a suffix), not a shipped network's name: a
+    folder named `crossing` in the working folder must not shadow the shipped `crossing`."""
+    return "/" in value or os.sep in value or Path(value).suffix != ""
+
+
+def resolve_driver_paths(driver: str, params: Mapping[str, Any], base: Path) -> dict[str, Any]:
+    """`params` with the relative values of the parameters `driver` declares as paths made
+    absolute against `base`; every other value stays as it is, whatever files exist."""
+    from drivers.registry import input_paths
+
+    out = dict(params)
+    for name, path in input_paths(driver, params).items():
+        if name in out:
+            out[name] = str(path) if path.is_absolute() else \
+                os.path.normpath(Path(base).absolute() / path)
+    return out
 
 
 def load_config(path: Path | str | None) -> StudyConfig:

@@ -12,11 +12,14 @@ what the agent observed, as float32), so tables compare bit for bit.
 from __future__ import annotations
 
 import json
+import math
 import os
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 import numpy as np
+
+from moodcross.errors import MoodcrossError
 
 TRIAL_COLUMNS = (
     "participant", "trial", "block", "song", "mood", "phase", "av_time", "human_time",
@@ -27,6 +30,20 @@ DECISION_COLUMNS = (
     "human_pos", "av_speed", "human_speed", "q_fast", "q_slow", "q_brake",
 )
 Row = Sequence[object]
+
+
+class PartFileError(MoodcrossError):
+    """A part file holds something that is not this run's records (corruption, an edit)."""
+
+
+def check_finite(trial_row: Row, decision_rows: Iterable[Row]) -> None:
+    """Refuse to record a NaN or infinity (a table with one cannot be analysed)."""
+    for columns, rows in ((TRIAL_COLUMNS, [trial_row]), (DECISION_COLUMNS, decision_rows)):
+        for row in rows:
+            for name, value in zip(columns, row, strict=False):
+                if isinstance(value, (float, np.floating)) and not math.isfinite(value):
+                    raise MoodcrossError(f"the recorded value {name} is not finite ({value}); "
+                                         "a driver or the simulation produced it")
 
 
 def format_value(value: object) -> str:
@@ -65,7 +82,8 @@ class PartWriter:
         self._trials = open(trials, "a", encoding="utf-8", newline="")
         self._decisions = open(decisions, "a", encoding="utf-8", newline="")
 
-    def write_trial(self, trial_row: Row, decision_rows: Iterable[Row]) -> None:
+    def write_trial(self, trial_row: Row, decision_rows: Sequence[Row]) -> None:
+        check_finite(trial_row, decision_rows)
         self._decisions.write(format_rows(decision_rows))
         self._decisions.flush()
         self._trials.write(format_rows([trial_row]))
@@ -79,12 +97,28 @@ class PartWriter:
 
 
 def read_lines(path: Path) -> list[str]:
-    """The complete lines of a part file (a torn last line is left out)."""
+    """The complete lines of a part file (a torn last line is left out); `PartFileError`
+    names the file and line of anything that is not one of this run's records."""
     if not path.exists():
         return []
-    text = path.read_text(encoding="utf-8")
-    lines = text.split("\n")
-    return lines[:-1]  # after the last "\n" there is either nothing or a torn line
+    data = path.read_bytes()
+    complete = data[:data.rfind(b"\n") + 1]  # after the last newline: nothing or a torn line
+    columns = DECISION_COLUMNS if path.name.endswith(".decisions.csv") else TRIAL_COLUMNS
+    try:
+        lines = complete.decode("utf-8").split("\n")[:-1]
+    except UnicodeDecodeError as exc:
+        line = complete[:exc.start].count(b"\n") + 1
+        raise _corrupt(path, line, "not text") from None
+    for n, line in enumerate(lines, start=1):
+        fields = line.split(",")
+        if len(fields) != len(columns) or not (fields[0].isdigit() and fields[1].isdigit()):
+            raise _corrupt(path, n, f"not a record with {len(columns)} columns")
+    return lines
+
+
+def _corrupt(path: Path, line: int, what: str) -> PartFileError:
+    return PartFileError(f"{path}:{line}: {what}; the part file is damaged: delete this "
+                         f"participant's {path.name.split('.')[0]}.* part files to run it again")
 
 
 def repair_parts(run_dir: Path, participant: int) -> tuple[list[str], list[str]]:
@@ -108,12 +142,16 @@ def mark_done(run_dir: Path, participant: int, n_trials: int, n_decisions: int) 
 
 
 def is_done(run_dir: Path, participant: int, expected_trials: int) -> bool:
+    """Finished: the marker, the counts it names, and the checkpoint (a deleted checkpoint
+    makes the participant run again, which regenerates it and checks its records)."""
     trials, decisions, done = part_paths(run_dir, participant)
-    if not done.exists():
+    if not done.exists() or not checkpoint_path(run_dir, participant).is_file():
         return False
     try:
         marker = json.loads(done.read_text(encoding="utf-8"))
-    except json.JSONDecodeError:
+    except (ValueError, UnicodeDecodeError):
+        return False
+    if not isinstance(marker, dict):
         return False
     return (marker.get("trials") == expected_trials == len(read_lines(trials))
             and marker.get("decisions") == len(read_lines(decisions)))

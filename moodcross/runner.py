@@ -2,131 +2,52 @@
 (or Ray tasks), every finished trial on disk as it happens, resumable after any kill.
 
 Run directory:
+    .moodcross-run   the marker: moodcross made this directory (--force replaces only such)
     config.toml      the resolved configuration (a resume must match it)
-    manifest.json    versions, seed, start/end time, wall time, status
+    manifest.json    status, versions, command line, commit, input-file hashes, seed, times
     parts/           per-participant records as they are written (pNNN.trials.csv, ...)
     checkpoints/     both models of each participant (pNNN.pt)
     trials.csv, decisions.csv   the final tables, once every participant is done
     report/          figures, statistics and claims (moodcross report)
+
+The manifest's status is `running`, then `finished` (only once the report is written, if
+one is asked for), `report_failed`, `failed` or `interrupted` (with the command to resume).
 """
 
 from __future__ import annotations
 
-import json
-import logging
-import multiprocessing as mp
 import os
 import platform
-import shutil
+import shlex
+import subprocess
 import sys
 import time
-import traceback
-from collections.abc import Callable, Sequence
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
-from concurrent.futures.process import BrokenProcessPool
-from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 
+from moodcross import rundir
 from moodcross.config import (
     ConfigError,
     RunSettings,
     StudyConfig,
     apply_overrides,
-    diff_configs,
     load_config,
-    parse_config,
-    to_toml,
+    looks_like_path,
+    resolve_driver_paths,
 )
 from moodcross.errors import MoodcrossError
-from moodcross.records import (
-    checkpoint_path,
-    is_done,
-    mark_done,
-    merge_parts,
-    part_paths,
-    read_lines,
-)
-from moodcross.session import ParticipantFailed, ResumingWriter, run_participant, study_network
+from moodcross.progress import Progress
+from moodcross.records import is_done, merge_parts
+from moodcross.session import study_network
+from moodcross.stopping import RunInterrupted, StopSignals
+from moodcross.workers import counts, run_processes, run_ray
 
-_progress_queue = None  # set in each worker process by _init_worker
+MAX_TRIALS = 1_000_000  # a study's recorded trials (participants x blocks x trials_per_block)
+LARGE_TRIALS = 50_000  # above this, the run says up front how long it will take
+SECONDS_PER_TRIAL = 0.011  # one worker, default settings (docs/design.md, bench_study)
+_PACKAGES = ("moodcross", "eclipse-sumo", "libsumo", "sumolib", "torch", "numpy", "gymnasium",
+             "pandas", "scipy", "statsmodels", "matplotlib", "tqdm")
 
-
-@dataclass(frozen=True)
-class Failure:
-    participant: int
-    message: str
-    detail: str = ""  # a traceback, for errors that are not a user's mistake
-
-
-# -- one participant, in whatever process runs it ------------------------------------------
-
-def _init_worker(queue) -> None:
-    global _progress_queue
-    _progress_queue = queue
-
-
-def _tick() -> None:
-    if _progress_queue is not None:
-        _progress_queue.put(1)
-
-
-def participant_job(config: StudyConfig, participant: int, run_dir: str) -> Failure | None:
-    """Run one participant into `run_dir`'s part files (process backend)."""
-    run = Path(run_dir)
-    writer = None
-    try:
-        writer = ResumingWriter(run, participant)
-        agent = run_participant(config, participant, writer, tick=_tick)
-        writer.close()
-        writer = None
-        checkpoint = checkpoint_path(run, participant)
-        checkpoint.parent.mkdir(parents=True, exist_ok=True)
-        agent.save(checkpoint)
-        mark_done(run, participant, *_counts(run, participant))
-    except Exception as exc:  # reported per participant; the other participants go on
-        cause = exc.__cause__ if isinstance(exc, ParticipantFailed) else exc
-        user = isinstance(cause, MoodcrossError) or type(cause).__module__.startswith(
-            ("sumo_net", "drivers", "av_agent"))
-        detail = "" if user else "".join(traceback.format_exception(cause))
-        message = str(exc) if isinstance(exc, ParticipantFailed) else \
-            f"participant {participant}: {type(exc).__name__}: {exc}"
-        return Failure(participant, message, detail)
-    finally:
-        if writer is not None:
-            writer.close()
-    return None
-
-
-def _counts(run: Path, participant: int) -> tuple[int, int]:
-    """Trial and decision rows now in a participant's part files."""
-    trials, decisions, _ = part_paths(run, participant)
-    return len(read_lines(trials)), len(read_lines(decisions))
-
-
-def participant_rows(config: StudyConfig, participant: int) -> tuple[list, list, bytes]:
-    """Run one participant and return its rows and checkpoint (Ray backend: the task may
-    run on another machine, so it returns everything instead of writing files)."""
-    import tempfile
-
-    class Collect:
-        def __init__(self) -> None:
-            self.trials: list = []
-            self.decisions: list = []
-
-        def write_trial(self, trial_row, decision_rows) -> None:
-            self.trials.append(tuple(trial_row))
-            self.decisions.extend(tuple(r) for r in decision_rows)
-
-    sink = Collect()
-    agent = run_participant(config, participant, sink)
-    with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "agent.pt"
-        agent.save(path)
-        return sink.trials, sink.decisions, path.read_bytes()
-
-
-# -- the run directory -----------------------------------------------------------------------
 
 def default_out(config: StudyConfig) -> Path:
     """runs/<network>-<driver>-seed<N>, with -2, -3, ... appended if that exists already."""
@@ -140,51 +61,15 @@ def default_out(config: StudyConfig) -> Path:
     return out
 
 
-def prepare_run_dir(config: StudyConfig, settings: RunSettings) -> Path:
-    out = Path(settings.out) if settings.out else default_out(config)
-    try:
-        return _prepare(out, config, settings)
-    except OSError as exc:
-        raise MoodcrossError(f"{out}: cannot use as run directory: {exc.strerror or exc}") \
-            from None
-
-
-def _is_run_dir(path: Path) -> bool:
-    return (path / "config.toml").exists() or (path / "manifest.json").exists()
-
-
-def _prepare(out: Path, config: StudyConfig, settings: RunSettings) -> Path:
-    existing = out.exists() and any(out.iterdir())
-    if existing and settings.resume:
-        recorded = out / "config.toml"
-        if not recorded.exists():
-            raise MoodcrossError(f"{out}: not a moodcross run directory (no config.toml)")
-        before = parse_config(recorded.read_text(encoding="utf-8"), source=str(recorded))
-        differences = diff_configs(before, config)
-        if differences:
-            raise MoodcrossError(f"{out}: cannot resume with a different configuration: "
-                                 + "; ".join(differences))
-        return out
-    if existing and not settings.force:
-        raise MoodcrossError(f"{out}: run directory exists; use --resume to continue it or "
-                             "--force to replace it")
-    if existing:
-        if not _is_run_dir(out):  # --force replaces runs, never an unrelated folder
-            raise MoodcrossError(f"{out}: exists and is not a moodcross run directory; "
-                                 "refusing to replace it")
-        shutil.rmtree(out)
-    elif settings.resume:
-        raise MoodcrossError(f"{out}: nothing to resume (no such run directory)")
-    (out / "parts").mkdir(parents=True, exist_ok=True)
-    (out / "config.toml").write_text(to_toml(config), encoding="utf-8")
-    return out
+def resume_command(run_dir: Path) -> str:
+    return f"moodcross run --out {shlex.quote(str(run_dir))} --resume"
 
 
 def _versions() -> dict[str, str]:
     from importlib.metadata import PackageNotFoundError, version
 
     found = {}
-    for name in ("moodcross", "eclipse-sumo", "libsumo", "torch", "numpy", "gymnasium"):
+    for name in _PACKAGES:
         try:
             found[name] = version(name)
         except PackageNotFoundError:
@@ -193,132 +78,130 @@ def _versions() -> dict[str, str]:
     return found
 
 
-def _read_manifest(run_dir: Path) -> dict:
-    path = run_dir / "manifest.json"
+def _commit() -> str | None:
+    """The project's git commit (+ "-dirty"), when it runs from a git checkout."""
+    root = Path(__file__).resolve().parents[1]
+    if not (root / ".git").exists():
+        return None
     try:
-        return json.loads(path.read_text(encoding="utf-8")) if path.exists() else {}
-    except json.JSONDecodeError:
-        return {}
+        head = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True,
+                              text=True, timeout=5, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "-uno"],
+                               capture_output=True, text=True, timeout=5).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return head + ("-dirty" if dirty else "")
 
 
-def _write_manifest(run_dir: Path, **fields: object) -> None:
-    """Update manifest.json (wall_s adds up over a run and its resumes)."""
-    path = run_dir / "manifest.json"
-    manifest = _read_manifest(run_dir)
-    manifest.update(fields)
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(manifest, indent=2) + "\n", encoding="utf-8")
-    os.replace(tmp, path)
+def input_files(config: StudyConfig) -> list[tuple[str, Path]]:
+    """(role, path) of every file the run reads besides its own run directory."""
+    from drivers.registry import input_paths
+
+    spec = study_network(config)
+    files = [("network.net", spec.net_file)]
+    if not config.network.spec.endswith(".net.xml"):
+        source = Path(config.network.spec)
+        files.insert(0, ("network.spec", source if looks_like_path(config.network.spec)
+                         else spec.net_file.with_suffix("").with_suffix(".toml")))
+    if spec.route_file is not None:
+        files.append(("network.routes", spec.route_file))
+    for name, path in input_paths(config.driver.name, dict(config.driver.params)).items():
+        files.append((f"driver.params.{name}", path))
+    return files
 
 
-# -- running the participants ----------------------------------------------------------------
-
-def _run_processes(config: StudyConfig, pending: Sequence[int], run_dir: Path, workers: int,
-                   advance: Callable[[int], None]) -> list[Failure]:
-    # fork starts workers in milliseconds and this process holds no simulation or threads
-    # yet; elsewhere spawn is the safe default.
-    ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
-    queue = ctx.SimpleQueue()
-    failures: list[Failure] = []
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker,
-                             initargs=(queue,)) as pool:
-        futures: dict[Future, int] = {pool.submit(participant_job, config, p, str(run_dir)): p
-                                      for p in pending}
-        remaining = set(futures)
-        while remaining:
-            done, remaining = wait(remaining, timeout=0.2, return_when=FIRST_COMPLETED)
-            while not queue.empty():
-                advance(queue.get())
-            for future in done:
-                p = futures[future]
-                try:
-                    failure = future.result()
-                except BrokenProcessPool:
-                    failure = Failure(p, f"participant {p}: its worker process died")
-                if failure is not None:
-                    failures.append(failure)
-        while not queue.empty():
-            advance(queue.get())
-    return failures
+def _check_size(config: StudyConfig, settings: RunSettings) -> None:
+    trials = config.participants * (config.blocks * config.trials_per_block
+                                    + config.warmup_trials)
+    workers = settings.worker_count() if settings.backend == "process" else 1
+    hours = trials * SECONDS_PER_TRIAL / min(workers, config.participants) / 3600
+    if trials > MAX_TRIALS:
+        raise ConfigError(f"the study has {trials:,} trials (participants x (blocks x "
+                          f"trials_per_block + warmup_trials)), more than the limit of "
+                          f"{MAX_TRIALS:,} (about {hours:.0f} h on {workers} worker(s))")
+    if trials > LARGE_TRIALS and not settings.quiet:
+        print(f"moodcross: {trials:,} trials: about {hours:.1f} h on {workers} worker(s)",
+              file=sys.stderr)
 
 
-def _run_ray(config: StudyConfig, pending: Sequence[int], run_dir: Path, settings: RunSettings,
-             advance: Callable[[int], None]) -> list[Failure]:
-    try:
-        import ray
-    except ImportError:
-        raise MoodcrossError("--backend ray needs Ray: pip install 'moodcross[ray]'") from None
-    from moodcross.records import PartWriter
-
-    started_here = not ray.is_initialized()
-    if started_here:
-        ray.init(address=settings.ray_address, include_dashboard=False,
-                 num_cpus=None if settings.ray_address else settings.worker_count(),
-                 log_to_driver=False, logging_level=logging.ERROR)
-    task = ray.remote(num_cpus=1)(participant_rows)
-    refs = {task.remote(config, p): p for p in pending}
-    failures: list[Failure] = []
-    try:
-        remaining = list(refs)
-        while remaining:
-            ready, remaining = ray.wait(remaining, num_returns=1)
-            p = refs[ready[0]]
-            try:
-                trials, decisions, checkpoint = ray.get(ready[0])
-            except Exception as exc:  # a RayTaskError wraps the participant's own error
-                cause = getattr(exc, "cause", None) or exc
-                failures.append(Failure(p, str(cause).strip().splitlines()[-1]))
-                continue
-            for path in part_paths(run_dir, p)[:2]:
-                path.unlink(missing_ok=True)
-            writer = PartWriter(run_dir, p)
-            by_trial: dict[int, list] = {}
-            for row in decisions:
-                by_trial.setdefault(row[1], []).append(row)
-            for row in trials:
-                writer.write_trial(row, by_trial.get(row[1], []))
-            writer.close()
-            target = checkpoint_path(run_dir, p)
-            target.parent.mkdir(parents=True, exist_ok=True)
-            target.write_bytes(checkpoint)
-            mark_done(run_dir, p, len(trials), len(decisions))
-            advance(len(trials))
-    finally:
-        if started_here:
-            ray.shutdown()
-    return failures
-
-
-def run_study(config: StudyConfig, settings: RunSettings) -> Path:
-    """Run (or resume) the study; return the run directory with its final tables."""
+def run_study(config: StudyConfig, settings: RunSettings, *, report: bool = False) -> Path:
+    """Run (or resume) the study; return the run directory with its final tables (and its
+    report, if asked). Everything is checked before the run directory is touched."""
     study_network(config)  # a bad network fails here, in one line, before any worker starts
     _validate_driver(config)
-    run_dir = prepare_run_dir(config, settings)
+    inputs = rundir.hash_inputs(input_files(config))
+    _check_size(config, settings)
+    out = settings.out if settings.out is not None else default_out(config)
+    try:
+        run_dir = rundir.prepare(out, config, resume=settings.resume, force=settings.force,
+                                 config_file=settings.config_file)
+        if settings.resume:
+            rundir.check_inputs(run_dir, inputs)
+        rundir.clean_tmp(run_dir)
+        before = rundir.read_manifest(run_dir)
+        started = time.time()
+        rundir.write_manifest(
+            run_dir, status="running", seed=config.seed, participants=config.participants,
+            started=before.get("started", _stamp(started)), backend=settings.backend,
+            workers=settings.worker_count(), command=list(settings.command) or sys.argv,
+            cwd=os.getcwd(), commit=_commit(), versions=_versions(), inputs=inputs)
+    except OSError as exc:
+        raise MoodcrossError(f"{exc.filename or out}: cannot use as run directory: "
+                             f"{exc.strerror or exc}") from None
+    wall = before.get("wall_s", 0.0)
+
+    def end(status: str, **extra: object) -> None:
+        ended = time.time()
+        rundir.write_manifest(run_dir, status=status, ended=_stamp(ended),
+                              wall_s=round(wall + ended - started, 3), **extra)
+
+    with StopSignals() as stop:
+        try:
+            _run_participants(config, settings, run_dir, stop)
+            merge_parts(run_dir, config.participants)
+            if report:
+                _write_report(run_dir, end)
+            end("finished")
+        except RunInterrupted as exc:
+            end("interrupted", resume=resume_command(run_dir))
+            done = sum(is_done(run_dir, p, config.blocks * config.trials_per_block)
+                       for p in range(config.participants))
+            raise RunInterrupted(
+                f"{exc}: {done} of {config.participants} participants finished, every "
+                f"finished trial is kept; continue with `{resume_command(run_dir)}`",
+                exc.exit_code) from None
+        except BaseException as exc:
+            if rundir.read_manifest(run_dir).get("status") == "running":
+                end("failed", error=str(exc).splitlines()[0] if str(exc) else repr(exc))
+            raise
+        finally:
+            rundir.clean_tmp(run_dir)
+    return run_dir
+
+
+def _run_participants(config: StudyConfig, settings: RunSettings, run_dir: Path,
+                      stop: StopSignals) -> None:
     per_participant = config.blocks * config.trials_per_block
     pending = [p for p in range(config.participants)
                if not is_done(run_dir, p, per_participant)]
-    started = time.time()
-    before = _read_manifest(run_dir)
-    _write_manifest(run_dir, seed=config.seed, participants=config.participants,
-                    versions=_versions(), backend=settings.backend, status="running",
-                    started=before.get("started", _stamp(started)),
-                    workers=settings.worker_count())
-    finished_before = sum(_counts(run_dir, p)[0] for p in pending)  # kept on resume
-    total = config.participants * per_participant
-    bar = _progress(total, total - len(pending) * per_participant + finished_before,
-                    settings.quiet)
+    finished_before = sum(counts(run_dir, p)[0] for p in pending)  # kept on resume
+    progress = Progress(config.participants * per_participant,
+                        (config.participants - len(pending)) * per_participant
+                        + finished_before, config.participants,
+                        config.participants - len(pending), quiet=settings.quiet)
+    stop.raise_now = False  # from here the backends drain and end their workers
     try:
         if settings.backend == "ray":
-            failures = _run_ray(config, pending, run_dir, settings, bar.update)
+            failures = run_ray(config, pending, run_dir, settings, progress, stop)
         else:
             workers = max(1, min(settings.worker_count(), len(pending) or 1))
-            failures = _run_processes(config, pending, run_dir, workers, bar.update)
+            failures = run_processes(config, pending, run_dir, workers, progress, stop)
     finally:
-        bar.close()
-    ended = time.time()
+        progress.close()
+        stop.raise_now = True
+    if stop.signum is not None:
+        raise RunInterrupted(f"interrupted by {stop.name}", stop.exit_code)
     if failures:
-        _write_manifest(run_dir, status="failed", ended=_stamp(ended),
-                        wall_s=round(before.get("wall_s", 0.0) + ended - started, 3))
         for f in failures:
             if f.detail:
                 print(f.detail, file=sys.stderr)
@@ -326,12 +209,25 @@ def run_study(config: StudyConfig, settings: RunSettings) -> Path:
         first = min(failures, key=lambda f: f.participant).message
         raise MoodcrossError(
             f"{len(failures)} participant(s) failed ({names}); first: {first}. The other "
-            f"participants' results are kept: fix the cause, then `moodcross run --out "
-            f"{run_dir} --resume`")
-    merge_parts(run_dir, config.participants)
-    _write_manifest(run_dir, status="finished", ended=_stamp(ended),
-                    wall_s=round(before.get("wall_s", 0.0) + ended - started, 3))
-    return run_dir
+            f"participants' results are kept: fix the cause, then `{resume_command(run_dir)}`")
+    unfinished = [p for p in pending if not is_done(run_dir, p, per_participant)]
+    if unfinished:  # a worker died and took participants that never started with it
+        raise MoodcrossError(f"{len(unfinished)} participant(s) did not run because a worker "
+                             f"died; continue with `{resume_command(run_dir)}`")
+
+
+def _write_report(run_dir: Path, end) -> None:
+    from moodcross.report import write_report
+
+    try:
+        write_report(run_dir)
+    except OSError as exc:
+        end("report_failed", error=f"{exc.filename}: {exc.strerror}")
+        raise MoodcrossError(f"{exc.filename or run_dir / 'report'}: cannot write the report: "
+                             f"{exc.strerror or exc}") from None
+    except Exception as exc:
+        end("report_failed", error=str(exc).splitlines()[0] if str(exc) else repr(exc))
+        raise
 
 
 def _validate_driver(config: StudyConfig) -> None:
@@ -346,28 +242,17 @@ def _stamp(t: float) -> str:
     return datetime.fromtimestamp(t, tz=UTC).isoformat(timespec="seconds")
 
 
-class _NoBar:
-    def update(self, n: int = 1) -> None:
-        pass
-
-    def close(self) -> None:
-        pass
-
-
-def _progress(total: int, initial: int, quiet: bool):
-    if quiet:
-        return _NoBar()
-    from tqdm import tqdm
-
-    return tqdm(total=total, initial=initial, unit="trial", desc="trials", dynamic_ncols=True,
-                smoothing=0.1)
-
-
 # -- the command line ------------------------------------------------------------------------
 
 def settings_from_cli(args) -> tuple[StudyConfig, RunSettings]:
     """The configuration the flags ask for: the --config file (or, resuming without one,
     the run directory's recorded config.toml; else the defaults) with the flags on top."""
+    if args.out is not None and not args.out.strip():
+        raise ConfigError("--out must name a folder (got an empty string)")
+    if args.resume and args.out is None:
+        raise ConfigError("--resume needs --out RUN_DIR, the run directory to continue")
+    if args.workers is not None and not 1 <= args.workers <= 1024:
+        raise ConfigError(f"--workers must be in [1, 1024] (got {args.workers})")
     recorded = Path(args.out) / "config.toml" if args.out else None
     if args.config:
         config = load_config(args.config)
@@ -380,12 +265,14 @@ def settings_from_cli(args) -> tuple[StudyConfig, RunSettings]:
         key, sep, value = item.partition("=")
         if not sep or not key.strip():
             raise ConfigError(f"--driver-param must be KEY=VALUE (got {item!r})")
-        value = value.strip()
-        # a relative file (e.g. a replay CSV) means the same file from any working directory
-        params[key.strip()] = str(Path(value).resolve()) if Path(value).is_file() else value
+        params[key.strip()] = value.strip()
+    driver = args.driver or config.driver.name
+    # a relative file (e.g. a replay CSV) means the same file from any working directory;
+    # only parameters the driver declares as paths are paths
+    params = resolve_driver_paths(driver, params, Path.cwd())
     net = args.net
-    if net is not None and Path(net).exists():
-        net = str(Path(net).resolve())
+    if net is not None and looks_like_path(net):
+        net = str(Path(net).expanduser().absolute())
     config = apply_overrides(config, participants=args.participants, seed=args.seed,
                              network_spec=net,
                              network_av_route=tuple(args.av_route) if args.av_route else None,
@@ -395,13 +282,15 @@ def settings_from_cli(args) -> tuple[StudyConfig, RunSettings]:
     settings = RunSettings(workers=args.workers if args.workers is not None else 0,
                            backend=args.backend or "process", ray_address=args.ray_address,
                            out=Path(args.out) if args.out else None, resume=args.resume,
-                           force=args.force, quiet=args.quiet)
+                           force=args.force, quiet=args.quiet,
+                           config_file=Path(args.config) if args.config else None,
+                           command=tuple(getattr(args, "argv", None) or sys.argv))
     return config, settings
 
 
 def run_from_cli(args) -> int:
     config, settings = settings_from_cli(args)
-    run_dir = run_study(config, settings)
+    run_dir = run_study(config, settings, report=not args.no_report)
     if not settings.quiet:
         import pandas as pd
 
@@ -409,10 +298,6 @@ def run_from_cli(args) -> int:
 
         print(f"\nrun directory: {run_dir}")
         print(summary_table(pd.read_csv(run_dir / "trials.csv")))
-    if not args.no_report:
-        from moodcross.report import write_report
-
-        report = write_report(run_dir)
-        if not settings.quiet:
-            print(f"report: {report / 'report.md'}")
+        if not args.no_report:
+            print(f"report: {run_dir / 'report' / 'report.md'}")
     return 0

@@ -12,6 +12,7 @@ from typing import Protocol
 import numpy as np
 
 from av_agent import AgentConfig, LearnerPair
+from drivers.base import NonFiniteCommand
 from moodcross import seeds
 from moodcross.config import StudyConfig
 from moodcross.errors import MoodcrossError
@@ -112,6 +113,8 @@ def run_participant(config: StudyConfig, participant: int, sink: Sink,
                 tick()
     except Exception as exc:
         where = f"participant {participant}" + (f", trial {plan.trial}" if plan else "")
+        if isinstance(exc, NonFiniteCommand):
+            where += f": driver {config.driver.name!r}"
         raise ParticipantFailed(f"{where}: {exc}", participant=participant,
                                 trial=plan.trial if plan else None) from exc
     finally:

@@ -10,6 +10,7 @@ conflict point (negative before it).
 from __future__ import annotations
 
 import math
+import os
 import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields
@@ -24,6 +25,7 @@ from sumo_net.netbuild import NETWORKS_DIR
 
 DEFAULT_NETWORK = "crossing"
 _MERGE_TOLERANCE = 1.0  # m: crossings this close to a merge point are the merge itself
+_NOT_IN_IDS = frozenset(" \t\n\r|\\'\";,:!<>&*?")  # characters SUMO refuses in a net ID
 
 
 @dataclass(frozen=True, slots=True)
@@ -123,7 +125,8 @@ def load_network(
     `.net.xml` (then both routes must be given; everything else takes the defaults)."""
     source = DEFAULT_NETWORK if source is None else source
     path = Path(source)
-    if path.suffix == "" and not path.exists():
+    if path.suffix == "" and not {"/", os.sep} & set(str(source)):
+        # a bare name is a shipped network, whatever the working folder holds
         path = NETWORKS_DIR / str(source) / f"{source}.toml"
         if not path.exists():
             shipped = sorted(p.name for p in NETWORKS_DIR.iterdir() if p.is_dir())
@@ -131,6 +134,8 @@ def load_network(
                                " (or give a spec .toml or a .net.xml path)")
     if not path.exists():
         raise NetworkError(f"{path}: file not found")
+    if path.is_dir():
+        raise NetworkError(f"{path}: is a folder; give a spec .toml or a .net.xml")
     if path.name.endswith(".net.xml"):
         if not av_route or not human_route:
             raise NetworkError(f"{path}: a bare .net.xml needs --av-route and --human-route")
@@ -254,6 +259,10 @@ def _route_path(where: str, net: sumolib.net.Net, who: str,
                 route: tuple[str, ...]) -> RoutePath:
     edges = []
     for edge_id in route:
+        bad = sorted(set(edge_id) & _NOT_IN_IDS)
+        if bad:  # SUMO's own rule for IDs (SUMOXMLDefinitions::isValidNetID)
+            raise NetworkError(f"{where}: {who} route: edge ID {edge_id!r} contains "
+                               f"{''.join(bad)!r}, which SUMO does not allow in an ID")
         if not net.hasEdge(edge_id):
             raise NetworkError(f"{where}: {who} route: edge '{edge_id}' does not exist in the net")
         edge = net.getEdge(edge_id)

@@ -23,7 +23,7 @@ from typing import NamedTuple
 
 import libsumo
 
-from drivers.base import CommandKind, DriverCommand, DriverView
+from drivers.base import CommandKind, DriverCommand, DriverView, check_command
 from sumo_net.errors import NetworkError
 from sumo_net.spec import NetworkSpec, VehicleSpec
 
@@ -263,6 +263,8 @@ class World:
             not (self._crashed or finished) and self._time >= self._time_limit, event)
 
     def _apply_human(self, cmd: DriverCommand) -> None:
+        if not (type(cmd) is DriverCommand and math.isfinite(cmd.speed)):
+            check_command(cmd)  # raises NonFiniteCommand, naming what came back
         car = self.human
         kind = cmd.kind
         if kind is CommandKind.SUMO:
@@ -338,17 +340,21 @@ def footprints_overlap(a: list[tuple[float, float]], b: list[tuple[float, float]
 
 
 def _additional_xml(spec: NetworkSpec) -> str:
-    """vTypes (deterministic: sigma 0, no speed deviation) and the two routes."""
-    rows = ['<additional>']
+    """vTypes (deterministic: sigma 0, no speed deviation) and the two routes. Built with an
+    XML library, which escapes every value: the edge IDs come from a user's network file."""
+    import xml.etree.ElementTree as ET
+
+    root = ET.Element("additional")
     for vid, v in ((AV, spec.av), (HUMAN, spec.human)):
-        rows.append(
-            f'    <vType id="{vid}_type" accel="{v.accel!r}" decel="{v.decel!r}" '
-            f'emergencyDecel="{max(v.decel, 9.0)!r}" length="{v.length!r}" width="{v.width!r}" '
-            f'maxSpeed="{v.max_speed!r}" minGap="0.5" sigma="0" speedFactor="1" speedDev="0" '
-            f'color="{"0,0,1" if vid == AV else "1,0,0"}"/>')
-        rows.append(f'    <route id="{vid}_route" edges="{" ".join(v.route)}"/>')
-    rows.append('</additional>')
-    return "\n".join(rows) + "\n"
+        ET.SubElement(root, "vType", {
+            "id": f"{vid}_type", "accel": repr(v.accel), "decel": repr(v.decel),
+            "emergencyDecel": repr(max(v.decel, 9.0)), "length": repr(v.length),
+            "width": repr(v.width), "maxSpeed": repr(v.max_speed), "minGap": "0.5",
+            "sigma": "0", "speedFactor": "1", "speedDev": "0",
+            "color": "0,0,1" if vid == AV else "1,0,0"})
+        ET.SubElement(root, "route", {"id": f"{vid}_route", "edges": " ".join(v.route)})
+    ET.indent(root)
+    return ET.tostring(root, encoding="unicode") + "\n"
 
 
 @contextmanager

@@ -1,0 +1,50 @@
+"""Progress of a run: a bar on a terminal; on a file or pipe, one plain line per finished
+participant (a bar's carriage returns would fill a log file with redraws)."""
+
+from __future__ import annotations
+
+import sys
+import time
+from typing import TextIO
+
+
+class Progress:
+    def __init__(self, total_trials: int, done_trials: int, participants: int,
+                 done_participants: int, *, quiet: bool, stream: TextIO | None = None) -> None:
+        self._stream = stream or sys.stderr
+        self._quiet = quiet
+        self._participants, self._done = participants, done_participants
+        self._trials, self._total = done_trials, total_trials
+        self._start = time.monotonic()
+        self._bar = None
+        if not quiet and _is_terminal(self._stream):
+            from tqdm import tqdm
+
+            self._bar = tqdm(total=total_trials, initial=done_trials, unit="trial",
+                             desc="trials", dynamic_ncols=True, smoothing=0.1,
+                             file=self._stream)
+
+    def trial(self) -> None:
+        self._trials += 1
+        if self._bar is not None:
+            self._bar.update(1)
+
+    def participant_done(self, participant: int) -> None:
+        self._done += 1
+        if self._quiet or self._bar is not None:
+            return
+        print(f"moodcross: participant {participant} done ({self._done}/{self._participants} "
+              f"participants, {self._trials}/{self._total} trials, "
+              f"{time.monotonic() - self._start:.0f} s)", file=self._stream, flush=True)
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
+            self._bar = None
+
+
+def _is_terminal(stream: TextIO) -> bool:
+    try:
+        return stream.isatty()
+    except (AttributeError, ValueError):
+        return False

@@ -1,0 +1,196 @@
+"""The run directory: creating it with its marker, refusing to replace anything moodcross did
+not make, the manifest, and the content hashes of the run's input files.
+
+A run directory is recognised by its `.moodcross-run` marker (written when moodcross creates
+the directory), never by the names of the files in it. `--force` empties only such a
+directory, only of moodcross's own entries, and never the working folder, a parent of it,
+the home folder or the folder holding the `--config` file.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import re
+import shutil
+from collections.abc import Iterable
+from pathlib import Path
+
+from moodcross.config import StudyConfig, diff_configs, parse_config, to_toml
+from moodcross.errors import MoodcrossError
+
+MARKER = ".moodcross-run"
+FORMAT = "moodcross-run"
+FORMAT_VERSION = 1
+# What moodcross writes into a run directory; anything else is the user's and stays.
+_TOP = {MARKER, "config.toml", "manifest.json", "parts", "checkpoints", "trials.csv",
+        "decisions.csv", "report", "tmp"}
+_INSIDE = {
+    "parts": re.compile(r"p\d{3,}\.(trials\.csv|decisions\.csv|done)(\.tmp)?"),
+    "checkpoints": re.compile(r"p\d{3,}\.pt(\.tmp)?"),
+    "report": re.compile(r"[\w.-]+\.(png|json|md|csv)(\.tmp)?"),
+    "tmp": re.compile(r"moodcross-\w+"),
+}
+
+
+def is_run_dir(path: Path) -> bool:
+    """True if moodcross created `path` (its marker, or a manifest naming the format)."""
+    for name, key in ((MARKER, "format"), ("manifest.json", "format")):
+        try:
+            data = json.loads((path / name).read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            continue
+        if isinstance(data, dict) and data.get(key) == FORMAT:
+            return True
+    return False
+
+
+def foreign_entry(out: Path) -> Path | None:
+    """The first entry in `out` (or in its moodcross subfolders) that moodcross did not write."""
+    for entry in sorted(out.iterdir()):
+        if entry.name.removesuffix(".tmp") not in _TOP:
+            return entry
+        if entry.is_dir() and entry.name in _INSIDE:
+            for inner in sorted(entry.iterdir()):
+                if not _INSIDE[entry.name].fullmatch(inner.name) or (
+                        inner.is_dir() and entry.name != "tmp"):
+                    return inner
+        elif entry.is_dir():
+            return entry
+    return None
+
+
+def _protected(out: Path, config_file: Path | None) -> str | None:
+    """Why `out` must never be emptied, or None."""
+    here, target = Path.cwd().resolve(), out.resolve()
+    if target == here:
+        return "it is the working folder"
+    if target in here.parents:
+        return "it is a parent of the working folder"
+    if target == Path.home().resolve():
+        return "it is the home folder"
+    if config_file is not None and target == Path(config_file).resolve().parent:
+        return f"it holds the configuration file {Path(config_file).name}"
+    return None
+
+
+def _empty(out: Path) -> None:
+    """Delete moodcross's entries of a run directory (foreign_entry has found no others)."""
+    for entry in out.iterdir():
+        if entry.is_dir() and not entry.is_symlink():
+            shutil.rmtree(entry)
+        else:
+            entry.unlink()
+
+
+def prepare(out: Path, config: StudyConfig, *, resume: bool, force: bool,
+            config_file: Path | None = None) -> Path:
+    """Create, replace (--force) or check for resuming (--resume) the run directory `out`."""
+    if out.exists() and not out.is_dir():
+        raise MoodcrossError(f"{out}: exists and is not a folder")
+    existing = out.exists() and any(out.iterdir())
+    if resume:
+        if not out.exists():
+            raise MoodcrossError(f"{out}: nothing to resume (no such run directory)")
+        if not existing:
+            raise MoodcrossError(f"{out}: nothing to resume (the folder is empty); run "
+                                 "without --resume to start it")
+        _check_resume(out, config)
+        return out
+    if existing and not force:
+        raise MoodcrossError(f"{out}: run directory exists; use --resume to continue it or "
+                             "--force to replace it")
+    if existing:
+        reason = _protected(out, config_file)
+        if reason:
+            raise MoodcrossError(f"{out}: refusing to replace it with --force: {reason}")
+        if not is_run_dir(out):
+            raise MoodcrossError(f"{out}: not made by moodcross (no {MARKER} marker); "
+                                 "refusing to replace it")
+        foreign = foreign_entry(out)
+        if foreign is not None:
+            raise MoodcrossError(f"{out}: holds {foreign.relative_to(out)}, which moodcross "
+                                 "did not write; refusing to replace it (move it away first)")
+        _empty(out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / MARKER).write_text(json.dumps({"format": FORMAT, "version": FORMAT_VERSION}) + "\n",
+                              encoding="utf-8")
+    (out / "parts").mkdir(exist_ok=True)
+    (out / "config.toml").write_text(to_toml(config), encoding="utf-8")
+    return out
+
+
+def _check_resume(out: Path, config: StudyConfig) -> None:
+    recorded = out / "config.toml"
+    if not recorded.is_file():
+        raise MoodcrossError(f"{out}: not a moodcross run directory (no config.toml)")
+    before = parse_config(recorded.read_text(encoding="utf-8"), source=str(recorded))
+    differences = diff_configs(before, config)
+    if differences:
+        raise MoodcrossError(f"{out}: cannot resume with a different configuration: "
+                             + "; ".join(differences))
+
+
+def clean_tmp(run_dir: Path) -> None:
+    """Remove the simulations' scratch folders (left behind by killed workers)."""
+    shutil.rmtree(run_dir / "tmp", ignore_errors=True)
+
+
+# -- manifest ------------------------------------------------------------------------------
+
+def read_manifest(run_dir: Path) -> dict:
+    path = run_dir / "manifest.json"
+    try:
+        data = json.loads(path.read_text(encoding="utf-8")) if path.exists() else {}
+    except (ValueError, UnicodeDecodeError):
+        return {}
+    return data if isinstance(data, dict) else {}
+
+
+def write_manifest(run_dir: Path, **fields: object) -> None:
+    """Update manifest.json atomically."""
+    path = run_dir / "manifest.json"
+    manifest = {"format": FORMAT, "format_version": FORMAT_VERSION, **read_manifest(run_dir)}
+    manifest.update(fields)
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(manifest, indent=2) + "\n", encoding="utf-8")
+    os.replace(tmp, path)
+
+
+# -- input files ---------------------------------------------------------------------------
+
+def file_hash(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            digest.update(chunk)
+    return digest.hexdigest()
+
+
+def hash_inputs(inputs: Iterable[tuple[str, Path]]) -> dict[str, dict[str, str]]:
+    """{role: {"path": absolute path, "sha256": ...}} of the run's input files."""
+    out = {}
+    for role, path in inputs:
+        try:
+            out[role] = {"path": str(Path(path).resolve()), "sha256": file_hash(path)}
+        except OSError as exc:
+            raise MoodcrossError(f"{path}: cannot read input file: {exc.strerror or exc}") \
+                from None
+    return out
+
+
+def check_inputs(run_dir: Path, now: dict[str, dict[str, str]]) -> None:
+    """Refuse a resume whose input files' content changed since the run started."""
+    before = read_manifest(run_dir).get("inputs")
+    if not isinstance(before, dict):
+        return  # a run directory from before inputs were recorded
+    for role, old in before.items():
+        new = now.get(role)
+        if new is None or not isinstance(old, dict):
+            raise MoodcrossError(f"{run_dir}: input {role} ({old}) is no longer used; "
+                                 "resume with the run's own configuration")
+        if new["sha256"] != old.get("sha256"):
+            raise MoodcrossError(f"{new['path']}: changed since the run started ({role}: "
+                                 "its content hash differs); restore it, or start afresh "
+                                 "with --force")

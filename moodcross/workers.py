@@ -1,0 +1,217 @@
+"""Where participants run: a local process pool or Ray tasks. Either backend stops handing
+out participants once `stop.signum` is set and ends its workers (every finished trial is
+already on disk); a participant that never started is left for the resume, not failed."""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing as mp
+import os
+import sys
+import traceback
+from collections.abc import Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
+from pathlib import Path
+
+from moodcross.config import RunSettings, StudyConfig
+from moodcross.errors import MoodcrossError
+from moodcross.progress import Progress
+from moodcross.records import (
+    check_finite,
+    checkpoint_path,
+    mark_done,
+    part_paths,
+    read_lines,
+)
+from moodcross.session import ParticipantFailed, ResumingWriter, run_participant
+from moodcross.stopping import StopSignals, init_worker, kill_now, terminate
+
+_messages = None  # set in each worker process by _init
+
+
+@dataclass(frozen=True)
+class Failure:
+    participant: int
+    message: str
+    detail: str = ""  # a traceback, for errors that are not a user's mistake
+
+
+def _init(queue, parent: int, tmp_dir: str | None) -> None:
+    global _messages
+    _messages = queue
+    init_worker(parent, tmp_dir)
+
+
+def _send(kind: str, participant: int) -> None:
+    if _messages is not None:
+        _messages.put((kind, participant))
+
+
+def participant_job(config: StudyConfig, participant: int, run_dir: str) -> Failure | None:
+    """Run one participant into `run_dir`'s part files (process backend)."""
+    run = Path(run_dir)
+    writer = None
+    _send("start", participant)
+    try:
+        writer = ResumingWriter(run, participant)
+        agent = run_participant(config, participant, writer,
+                                tick=lambda: _send("trial", participant))
+        writer.close()
+        writer = None
+        checkpoint = checkpoint_path(run, participant)
+        checkpoint.parent.mkdir(parents=True, exist_ok=True)
+        tmp = checkpoint.with_name(checkpoint.name + ".tmp")
+        agent.save(tmp)  # then renamed: a kill leaves no half-written checkpoint
+        os.replace(tmp, checkpoint)
+        mark_done(run, participant, *counts(run, participant))
+    except SystemExit as exc:  # a plugin calling sys.exit() must not end the worker's pool
+        return Failure(participant, f"participant {participant}: the driver called "
+                                    f"sys.exit({exc.code!r})")
+    except Exception as exc:  # reported per participant; the other participants go on
+        cause = exc.__cause__ if isinstance(exc, ParticipantFailed) else exc
+        user = isinstance(cause, MoodcrossError) or type(cause).__module__.startswith(
+            ("sumo_net", "drivers", "av_agent"))
+        detail = "" if user else "".join(traceback.format_exception(cause))
+        message = str(exc) if isinstance(exc, ParticipantFailed) else \
+            f"participant {participant}: {type(exc).__name__}: {exc}"
+        return Failure(participant, message, detail)
+    finally:
+        if writer is not None:
+            writer.close()
+    return None
+
+
+def counts(run: Path, participant: int) -> tuple[int, int]:
+    """Trial and decision rows now in a participant's part files."""
+    trials, decisions, _ = part_paths(run, participant)
+    return len(read_lines(trials)), len(read_lines(decisions))
+
+
+def run_processes(config: StudyConfig, pending: Sequence[int], run_dir: Path, workers: int,
+                  progress: Progress, stop: StopSignals) -> list[Failure]:
+    # fork starts workers in milliseconds and this process holds no simulation or threads
+    # yet; elsewhere spawn is the safe default.
+    ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
+    queue = ctx.SimpleQueue()
+    failures: list[Failure] = []
+    started: set[int] = set()
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init,
+                               initargs=(queue, os.getpid(), str(run_dir / "tmp")))
+    processes = pool._processes  # there is no public handle on the workers (Python < 3.14)
+    stop.on_second = lambda: kill_now([p.pid for p in list(processes.values()) if p.pid])
+
+    def drain() -> None:
+        while not queue.empty():
+            kind, p = queue.get()
+            if kind == "start":
+                started.add(p)
+            else:
+                progress.trial()
+
+    futures: dict[Future, int] = {pool.submit(participant_job, config, p, str(run_dir)): p
+                                  for p in pending}
+    remaining = set(futures)
+    try:
+        while remaining and stop.signum is None:
+            done, remaining = wait(remaining, timeout=0.1, return_when=FIRST_COMPLETED)
+            drain()
+            for future in sorted(done, key=futures.__getitem__):
+                p = futures[future]
+                try:
+                    failure = future.result()
+                except BrokenProcessPool:
+                    if p not in started:  # never ran: left for the resume
+                        continue
+                    failure = Failure(p, f"participant {p}: its worker process died (killed "
+                                         "from outside, or out of memory)")
+                if failure is not None:
+                    failures.append(failure)
+                else:
+                    progress.participant_done(p)
+    finally:
+        if remaining or stop.signum is not None:
+            workers_now = list(processes.values())
+            pool.shutdown(wait=False, cancel_futures=True)
+            terminate(workers_now)
+        pool.shutdown(wait=True)
+        drain()
+    return failures
+
+
+def participant_rows(config: StudyConfig, participant: int) -> tuple[list, list, bytes]:
+    """Run one participant and return its rows and checkpoint (Ray backend: the task may
+    run on another machine, so it returns everything instead of writing files)."""
+    import tempfile
+
+    class Collect:
+        def __init__(self) -> None:
+            self.trials: list = []
+            self.decisions: list = []
+
+        def write_trial(self, trial_row, decision_rows) -> None:
+            check_finite(trial_row, decision_rows)
+            self.trials.append(tuple(trial_row))
+            self.decisions.extend(tuple(r) for r in decision_rows)
+
+    sink = Collect()
+    agent = run_participant(config, participant, sink)
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "agent.pt"
+        agent.save(path)
+        return sink.trials, sink.decisions, path.read_bytes()
+
+
+def run_ray(config: StudyConfig, pending: Sequence[int], run_dir: Path, settings: RunSettings,
+            progress: Progress, stop: StopSignals) -> list[Failure]:
+    try:
+        import ray
+    except ImportError:
+        raise MoodcrossError("--backend ray needs Ray: pip install 'moodcross[ray]'") from None
+    from moodcross.records import PartWriter
+
+    started_here = not ray.is_initialized()
+    if started_here:
+        ray.init(address=settings.ray_address, include_dashboard=False,
+                 num_cpus=None if settings.ray_address else settings.worker_count(),
+                 log_to_driver=False, logging_level=logging.ERROR)
+    task = ray.remote(num_cpus=1, max_retries=0)(participant_rows)
+    refs = {task.remote(config, p): p for p in pending}
+    failures: list[Failure] = []
+    remaining = list(refs)
+    try:
+        while remaining and stop.signum is None:
+            ready, remaining = ray.wait(remaining, num_returns=1, timeout=0.1)
+            if not ready:
+                continue
+            p = refs[ready[0]]
+            try:
+                trials, decisions, checkpoint = ray.get(ready[0])
+            except Exception as exc:  # a RayTaskError wraps the participant's own error
+                cause = getattr(exc, "cause", None) or exc
+                failures.append(Failure(p, str(cause).strip().splitlines()[-1]))
+                continue
+            for path in part_paths(run_dir, p)[:2]:
+                path.unlink(missing_ok=True)
+            writer = PartWriter(run_dir, p)
+            by_trial: dict[int, list] = {}
+            for row in decisions:
+                by_trial.setdefault(row[1], []).append(row)
+            for row in trials:
+                writer.write_trial(row, by_trial.get(row[1], []))
+            writer.close()
+            target = checkpoint_path(run_dir, p)
+            target.parent.mkdir(parents=True, exist_ok=True)
+            target.write_bytes(checkpoint)
+            mark_done(run_dir, p, len(trials), len(decisions))
+            for _ in trials:
+                progress.trial()
+            progress.participant_done(p)
+    finally:
+        if remaining:
+            for ref in remaining:  # the tasks still queued or running
+                ray.cancel(ref, force=True)
+        if started_here:
+            ray.shutdown()
+    return failures
