@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
+from typing import NoReturn
 
 from drivers.base import DriverError
 from sumo_net.errors import NetworkError
@@ -81,8 +82,15 @@ def _version() -> str:
         return "moodcross (not installed)"
 
 
+class _Parser(argparse.ArgumentParser):
+    """Usage mistakes in one line too (argparse's default adds the usage block)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="moodcross",
         description="Rerun the mood-inducing-music driving study on a SUMO crossing.")
     parser.add_argument("--version", action="version", version=_version())

@@ -55,7 +55,7 @@ def _check(obj: object, key: str, kind: type, low: float | None = None,
     if kind is int and low is not None and value < low:
         _fail(key, f">= {low:g}", value)
     if kind is int and high is not None and value > high:
-        _fail(key, f"<= {high:g}", value)
+        _fail(key, f"<= {high}", value)
     if kind is float:
         if not (math.isfinite(value) and low < value <= high):  # type: ignore[operator]
             _fail(key, f"in ({low:g}, {high:g}]", value)

@@ -106,7 +106,7 @@ def prepare(out: Path, config: StudyConfig, *, resume: bool, force: bool,
         if reason:
             raise MoodcrossError(f"{out}: refusing to replace it with --force: {reason}")
         if not is_run_dir(out):
-            raise MoodcrossError(f"{out}: not made by moodcross (no {MARKER} marker); "
+            raise MoodcrossError(f"{out}: not a moodcross run directory (no {MARKER} marker); "
                                  "refusing to replace it")
         foreign = foreign_entry(out)
         if foreign is not None:

@@ -137,6 +137,8 @@ def run_study(config: StudyConfig, settings: RunSettings, *, report: bool = Fals
                                  config_file=settings.config_file)
         if settings.resume:
             rundir.check_inputs(run_dir, inputs)
+            for p in range(config.participants):  # a damaged part file fails here, untouched
+                counts(run_dir, p)
         rundir.clean_tmp(run_dir)
         before = rundir.read_manifest(run_dir)
         started = time.time()

@@ -71,7 +71,7 @@ def test_check_net_command_prints_the_crossing() -> None:
          "never meet"),
         (["crossing.net.xml", "--av-route", "W2C,C2E"], "needs --av-route and --human-route"),
         (["no-such-network"], "unknown network"),
-        (["/tmp"], "cannot read"),
+        (["/tmp"], "is a folder"),
     ],
 )
 def test_check_net_errors_are_one_line(crossing, args, message) -> None:
