@@ -1,0 +1,154 @@
+"""Stopping a real run with signals: SIGINT to the process group (Ctrl-C) and SIGTERM to the
+main process alone, at several moments. The run exits within 2 s with 130 / 143, leaves no
+process behind, records "interrupted" with the resume command, and the resume gives tables
+byte-identical to an uninterrupted run. Killing the main process kills its workers."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+
+TINY = "participants = 4\nblocks = 4\ntrials_per_block = 5\nexplore_blocks = 2\nseed = 11\n"
+
+
+def command(config: Path, out: Path, *extra: str) -> list[str]:
+    return [sys.executable, "-m", "moodcross.cli", "run", "--config", str(config), "--out",
+            str(out), "--no-report", "--workers", "2", *extra]
+
+
+def children(pid: int) -> set[int]:
+    found = set()
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[1]) == pid:
+                found.add(int(entry.name))
+    return found
+
+
+def alive(pids: set[int]) -> set[int]:
+    left = set()
+    for pid in pids:
+        try:
+            state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+        except OSError:
+            continue
+        if state != "Z":
+            left.add(pid)
+    return left
+
+
+def tables(run_dir: Path) -> tuple[bytes, bytes]:
+    return (run_dir / "trials.csv").read_bytes(), (run_dir / "decisions.csv").read_bytes()
+
+
+def lines(path: Path) -> int:
+    return path.read_bytes().count(b"\n") if path.exists() else 0
+
+
+MOMENTS: dict[str, Callable[[Path], bool]] = {
+    # the manifest is written once every check has passed, as the workers start
+    "start": lambda out: (out / "manifest.json").exists(),
+    "first-trial": lambda out: lines(out / "parts" / "p000.trials.csv") >= 1,
+    "participant-done": lambda out: any((out / "parts").glob("p*.done")),
+}
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, tuple[bytes, bytes]]:
+    root = tmp_path_factory.mktemp("stop")
+    config = root / "tiny.toml"
+    config.write_text(TINY)
+    subprocess.run(command(config, root / "whole", "--quiet"), check=True,
+                   capture_output=True)
+    return config, tables(root / "whole")
+
+
+def wait_for(predicate: Callable[[], bool], proc: subprocess.Popen, limit: float = 60) -> None:
+    deadline = time.monotonic() + limit
+    while not predicate():
+        assert proc.poll() is None, "the run ended before the moment came"
+        assert time.monotonic() < deadline
+        time.sleep(0.005)
+
+
+@pytest.mark.parametrize(("sig", "to_group", "moment"), [
+    (signal.SIGINT, True, "first-trial"),
+    (signal.SIGINT, True, "participant-done"),
+    (signal.SIGTERM, False, "start"),
+    (signal.SIGTERM, False, "first-trial"),
+])
+def test_a_signal_stops_the_run_and_the_resume_is_identical(
+        reference, tmp_path: Path, sig: int, to_group: bool, moment: str) -> None:
+    config, whole = reference
+    out = tmp_path / "run"
+    proc = subprocess.Popen(command(config, out), start_new_session=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    wait_for(lambda: MOMENTS[moment](out), proc)
+    workers = children(proc.pid)
+    sent = time.monotonic()
+    (os.killpg if to_group else os.kill)(proc.pid, sig)
+    proc.wait(timeout=10)
+    took = time.monotonic() - sent
+    err = proc.stderr.read()
+    time.sleep(0.2)
+    assert proc.returncode == 128 + sig, err
+    assert took < 2.0, took
+    assert not alive(workers | children(proc.pid))
+    assert f"interrupted by {signal.Signals(sig).name}" in err and "Traceback" not in err
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["status"] == "interrupted"
+    assert manifest["resume"] == f"moodcross run --out {out} --resume"
+    assert not (out / "trials.csv").exists()
+    assert not list((out / "tmp").glob("*")) if (out / "tmp").exists() else True
+    subprocess.run([sys.executable, "-m", "moodcross.cli", "run", "--out", str(out), "--resume",
+                    "--quiet", "--no-report", "--workers", "2"], check=True, capture_output=True)
+    assert tables(out) == whole
+    assert json.loads((out / "manifest.json").read_text())["status"] == "finished"
+
+
+def test_a_second_signal_exits_at_once(reference, tmp_path: Path) -> None:
+    config, _ = reference
+    out = tmp_path / "run"
+    proc = subprocess.Popen(command(config, out), start_new_session=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    wait_for(lambda: MOMENTS["first-trial"](out), proc)
+    workers = children(proc.pid)
+    sent = time.monotonic()
+    os.killpg(proc.pid, signal.SIGINT)
+    os.killpg(proc.pid, signal.SIGINT)
+    proc.wait(timeout=10)
+    assert time.monotonic() - sent < 2.0
+    assert proc.returncode == 130
+    time.sleep(0.2)
+    assert not alive(workers)
+
+
+def test_workers_die_with_a_killed_parent(reference, tmp_path: Path) -> None:
+    config, _ = reference
+    out = tmp_path / "run"
+    proc = subprocess.Popen(command(config, out, "--quiet"), start_new_session=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    wait_for(lambda: MOMENTS["first-trial"](out), proc)
+    workers = children(proc.pid)
+    assert workers
+    proc.kill()  # SIGKILL: the parent cannot clean up; the workers must go by themselves
+    proc.wait()
+    deadline = time.monotonic() + 2.0
+    while alive(workers) and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert not alive(workers)
+    trials = lines(out / "parts" / "p000.trials.csv")
+    time.sleep(0.5)
+    assert lines(out / "parts" / "p000.trials.csv") == trials  # nobody appends any more
