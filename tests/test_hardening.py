@@ -35,6 +35,13 @@ def cli(*args: str, cwd: Path | None = None, env: dict | None = None,
     return proc
 
 
+def inproc(capsys, *args: str) -> tuple[int, str]:
+    """`moodcross ARGS` in this process (fast: no interpreter and torch start-up)."""
+    capsys.readouterr()
+    code = main(list(args))
+    return code, capsys.readouterr().err
+
+
 def tables(run_dir: Path) -> tuple[bytes, bytes]:
     return (run_dir / "trials.csv").read_bytes(), (run_dir / "decisions.csv").read_bytes()
 
@@ -85,14 +92,18 @@ def make(params, rng):
                  "with speed inf"),
     (EXIT_DRIVER, "participant 0: the driver called sys.exit(5)"),
 ])
-def test_a_misbehaving_driver_fails_in_one_line(tmp_path: Path, source: str, words: str) -> None:
-    (tmp_path / "plugin.py").write_text(source)
+def test_a_misbehaving_driver_fails_in_one_line(tmp_path: Path, source: str, words: str,
+                                                monkeypatch, capsys) -> None:
+    name = f"plugin{abs(hash(source))}"  # one module per source: imports are cached
+    (tmp_path / f"{name}.py").write_text(source)
     (tmp_path / "small.toml").write_text(SMALL)
-    proc = cli("run", "--config", "small.toml", "--out", "run", "--quiet", "--no-report",
-               "--driver", "plugin:make", "--workers", "1", cwd=tmp_path, check=False,
-               env={**os.environ, "PYTHONPATH": str(tmp_path)})
-    assert proc.returncode == 2 and "Traceback" not in proc.stderr
-    assert len(proc.stderr.strip().splitlines()) == 1 and words in proc.stderr, proc.stderr
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    code, err = inproc(capsys, "run", "--config", "small.toml", "--out", "run", "--quiet",
+                       "--no-report", "--driver", f"{name}:make", "--workers", "1")
+    assert code == 2 and "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1
+    assert words.replace("plugin:", f"{name}:") in err, err
     manifest = json.loads((tmp_path / "run" / "manifest.json").read_text())
     assert manifest["status"] == "failed"
 
@@ -106,7 +117,7 @@ def test_the_additional_file_escapes_what_the_network_names(crossing) -> None:
     assert root[3].get("edges") == f"S2C {injected}"
 
 
-def test_resume_refuses_a_changed_replay_file(tmp_path: Path) -> None:
+def test_resume_refuses_a_changed_replay_file(tmp_path: Path, monkeypatch, capsys) -> None:
     project = tmp_path / "project"
     project.mkdir()
     (project / "drive.csv").write_text(REPLAY)
@@ -116,25 +127,25 @@ def test_resume_refuses_a_changed_replay_file(tmp_path: Path) -> None:
     elsewhere.mkdir()
     out = tmp_path / "run"
     # run from another folder: the relative file is the one beside the config
-    cli("run", "--config", str(project / "study.toml"), "--out", str(out), "--quiet",
-        "--no-report", "--workers", "1", cwd=elsewhere)
+    monkeypatch.chdir(elsewhere)
+    assert inproc(capsys, "run", "--config", str(project / "study.toml"), "--out", str(out),
+                  "--quiet", "--no-report", "--workers", "1")[0] == 0
     recorded = (out / "config.toml").read_text()
     assert f'file = "{project / "drive.csv"}"' in recorded
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["inputs"]["driver.params.file"]["path"] == str(project / "drive.csv")
     (project / "drive.csv").write_text(REPLAY.replace("2.0", "2.1"))
     before = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
-    proc = cli("run", "--out", str(out), "--resume", "--quiet", "--no-report", check=False,
-               cwd=elsewhere)
-    assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1
-    assert f"{project / 'drive.csv'}: changed since the run started" in proc.stderr
+    code, err = inproc(capsys, "run", "--out", str(out), "--resume", "--quiet", "--no-report")
+    assert code == 2 and len(err.strip().splitlines()) == 1
+    assert f"{project / 'drive.csv'}: changed since the run started" in err
     assert {p: p.read_bytes() for p in out.rglob("*") if p.is_file()} == before
     # a different drive.csv in the folder resumed from is not silently used either
     (elsewhere / "drive.csv").write_text(REPLAY)
     (elsewhere / "study.toml").write_text((project / "study.toml").read_text())
-    proc = cli("run", "--config", "study.toml", "--out", str(out), "--resume", "--quiet",
-               check=False, cwd=elsewhere)
-    assert proc.returncode == 2 and "cannot resume with a different configuration" in proc.stderr
+    code, err = inproc(capsys, "run", "--config", "study.toml", "--out", str(out), "--resume",
+                       "--quiet")
+    assert code == 2 and "cannot resume with a different configuration" in err
 
 
 def test_names_in_the_working_folder_shadow_nothing(tmp_path: Path, monkeypatch) -> None:
@@ -156,22 +167,27 @@ def test_names_in_the_working_folder_shadow_nothing(tmp_path: Path, monkeypatch)
     assert dict(config.driver.params) == {"file": str(tmp_path / "d.csv")}
 
 
-def test_a_deleted_checkpoint_is_regenerated_on_resume(tmp_path: Path) -> None:
+def test_a_deleted_checkpoint_is_regenerated_on_resume(tmp_path: Path, monkeypatch,
+                                                       capsys) -> None:
+    monkeypatch.chdir(tmp_path)
     (tmp_path / "small.toml").write_text(SMALL)
-    cli("run", "--config", "small.toml", "--out", "run", "--quiet", "--no-report", cwd=tmp_path)
+    assert inproc(capsys, "run", "--config", "small.toml", "--out", "run", "--quiet",
+                  "--no-report")[0] == 0
     run = tmp_path / "run"
     whole, checkpoint = tables(run), (run / "checkpoints" / "p001.pt").read_bytes()
     (run / "checkpoints" / "p001.pt").unlink()
-    cli("run", "--out", "run", "--resume", "--quiet", "--no-report", cwd=tmp_path)
+    assert inproc(capsys, "run", "--out", "run", "--resume", "--quiet", "--no-report")[0] == 0
     assert tables(run) == whole
     assert (run / "checkpoints" / "p001.pt").stat().st_size == len(checkpoint)
 
 
-def test_killing_one_worker_fails_only_the_participants_that_ran(tmp_path: Path) -> None:
+def test_killing_one_worker_fails_only_the_participants_that_ran(tmp_path: Path, monkeypatch,
+                                                                 capsys) -> None:
+    monkeypatch.chdir(tmp_path)
     (tmp_path / "four.toml").write_text(SMALL.replace("participants = 2", "participants = 4")
                                         .replace("trials_per_block = 1", "trials_per_block = 5"))
-    cli("run", "--config", "four.toml", "--out", "whole", "--quiet", "--no-report",
-        "--workers", "1", cwd=tmp_path)
+    assert inproc(capsys, "run", "--config", "four.toml", "--out", "whole", "--quiet",
+                  "--no-report", "--workers", "2")[0] == 0
     proc = subprocess.Popen([sys.executable, "-m", "moodcross.cli", "run", "--config",
                              "four.toml", "--out", "run", "--quiet", "--no-report",
                              "--workers", "1"], cwd=tmp_path, stderr=subprocess.PIPE,
@@ -188,8 +204,8 @@ def test_killing_one_worker_fails_only_the_participants_that_ran(tmp_path: Path)
     err = proc.stderr.read()
     assert proc.returncode == 2 and "Traceback" not in err
     assert "1 participant(s) failed (0); first: participant 0: its worker process died" in err
-    cli("run", "--out", "run", "--resume", "--quiet", "--no-report", "--workers", "2",
-        cwd=tmp_path)
+    assert inproc(capsys, "run", "--out", "run", "--resume", "--quiet", "--no-report",
+                  "--workers", "2")[0] == 0
     assert tables(tmp_path / "run") == tables(tmp_path / "whole")
 
 
@@ -200,11 +216,13 @@ def _ppid(proc_dir: Path) -> int:
         return -1
 
 
-def test_manifest_and_plain_progress_of_a_run_with_its_report(tmp_path: Path) -> None:
+def test_manifest_and_plain_progress_of_a_run_with_its_report(tmp_path: Path, monkeypatch,
+                                                              capsys) -> None:
+    monkeypatch.chdir(tmp_path)
     (tmp_path / "small.toml").write_text(SMALL)
-    proc = cli("run", "--config", "small.toml", "--out", "run", "--workers", "2", cwd=tmp_path)
-    assert "\r" not in proc.stderr
-    done = [line for line in proc.stderr.splitlines() if " done (" in line]
+    code, err = inproc(capsys, "run", "--config", "small.toml", "--out", "run", "--workers", "2")
+    assert code == 0 and "\r" not in err  # stderr is not a terminal here: plain lines
+    done = [line for line in err.splitlines() if " done (" in line]
     assert len(done) == 2 and done[-1].startswith("moodcross: participant ")
     manifest = json.loads((tmp_path / "run" / "manifest.json").read_text())
     assert manifest["status"] == "finished" and manifest["format"] == "moodcross-run"
