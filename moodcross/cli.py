@@ -4,6 +4,7 @@ mistake (each package's one error class) becomes one line on stderr and exit sta
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
 from typing import NoReturn
@@ -142,6 +143,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise
         code = getattr(exc, "exit_code", None)  # a run stopped by a signal: 128 + signal
         print(f"moodcross: {'' if code else 'error: '}{exc}", file=sys.stderr)
+        if code and argv is None:
+            # the program itself (not a caller in Python): everything is on disk, so skip
+            # torch's ~1 s interpreter teardown and exit now, as a stop request asks
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(code)
         return int(code or 2)
     except KeyboardInterrupt:
         print("moodcross: interrupted", file=sys.stderr)
