@@ -279,7 +279,8 @@ def parse_config(text: str, *, source: str = "config.toml",
         config = replace(config, network=replace(config.network, spec=spec))
     if base_dir is not None and config.driver.params:
         params = resolve_driver_paths(config.driver.name, dict(config.driver.params), base_dir)
-        config = replace(config, driver=replace(config.driver, params=params))
+        config = replace(config, driver=replace(config.driver,
+                                                      params=tuple(sorted(params.items()))))
     return config
 
 

@@ -107,10 +107,10 @@ def read_lines(path: Path) -> list[str]:
     try:
         lines = complete.decode("utf-8").split("\n")[:-1]
     except UnicodeDecodeError as exc:
-        line = complete[:exc.start].count(b"\n") + 1
-        raise _corrupt(path, line, "not text") from None
-    for n, line in enumerate(lines, start=1):
-        fields = line.split(",")
+        bad = complete[:exc.start].count(b"\n") + 1
+        raise _corrupt(path, bad, "not text") from None
+    for n, text in enumerate(lines, start=1):
+        fields = text.split(",")
         if len(fields) != len(columns) or not (fields[0].isdigit() and fields[1].isdigit()):
             raise _corrupt(path, n, f"not a record with {len(columns)} columns")
     return lines
