@@ -30,7 +30,7 @@ _INSIDE = {
     "parts": re.compile(r"p\d{3,}\.(trials\.csv|decisions\.csv|done)(\.tmp)?"),
     "checkpoints": re.compile(r"p\d{3,}\.pt(\.tmp)?"),
     "report": re.compile(r"[\w.-]+\.(png|json|md|csv)(\.tmp)?"),
-    "tmp": re.compile(r"moodcross-\w+"),
+    "tmp": re.compile(r"\d+"),  # one scratch folder per worker, named by its pid
 }
 
 
@@ -133,8 +133,28 @@ def _check_resume(out: Path, config: StudyConfig) -> None:
 
 
 def clean_tmp(run_dir: Path) -> None:
-    """Remove the simulations' scratch folders (left behind by killed workers)."""
-    shutil.rmtree(run_dir / "tmp", ignore_errors=True)
+    """Remove the scratch folders of workers that are gone (killed ones leave theirs); a
+    folder whose worker still runs (a second resume at the same time) stays."""
+    tmp = run_dir / "tmp"
+    if not tmp.is_dir():
+        return
+    for entry in tmp.iterdir():
+        if not (entry.name.isdigit() and _running(int(entry.name))):
+            shutil.rmtree(entry, ignore_errors=True)
+    try:
+        tmp.rmdir()
+    except OSError:
+        pass  # still in use
+
+
+def _running(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 # -- manifest ------------------------------------------------------------------------------

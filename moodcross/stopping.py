@@ -99,8 +99,9 @@ def init_worker(parent: int, tmp_dir: str | None) -> None:
     if tmp_dir is not None:
         # the simulation's scratch files go into the run directory, so a killed worker
         # leaves them where the next resume cleans up, not in the system's temp folder
-        os.makedirs(tmp_dir, exist_ok=True)
-        tempfile.tempdir = tmp_dir
+        own = os.path.join(tmp_dir, str(os.getpid()))
+        os.makedirs(own, exist_ok=True)
+        tempfile.tempdir = own
 
 
 def _watchdog(parent: int) -> None:

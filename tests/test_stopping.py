@@ -16,6 +16,8 @@ from pathlib import Path
 
 import pytest
 
+from moodcross.cli import main
+
 TINY = "participants = 4\nblocks = 4\ntrials_per_block = 5\nexplore_blocks = 2\nseed = 11\n"
 
 
@@ -112,8 +114,9 @@ def test_a_signal_stops_the_run_and_the_resume_is_identical(
     assert manifest["resume"] == f"moodcross run --out {out} --resume"
     assert not (out / "trials.csv").exists()
     assert not list((out / "tmp").glob("*")) if (out / "tmp").exists() else True
-    subprocess.run([sys.executable, "-m", "moodcross.cli", "run", "--out", str(out), "--resume",
-                    "--quiet", "--no-report", "--workers", "2"], check=True, capture_output=True)
+    # the resume in this process: only the stopped run needs an interpreter of its own
+    assert main(["run", "--out", str(out), "--resume", "--quiet", "--no-report",
+                 "--workers", "2"]) == 0
     assert tables(out) == whole
     assert json.loads((out / "manifest.json").read_text())["status"] == "finished"
 
