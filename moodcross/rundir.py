@@ -17,6 +17,11 @@ import shutil
 from collections.abc import Iterable
 from pathlib import Path
 
+try:
+    import fcntl
+except ImportError:  # Windows: no advisory locks; concurrent runs are the user's care
+    fcntl = None  # type: ignore[assignment]
+
 from moodcross.config import StudyConfig, diff_configs, parse_config, to_toml
 from moodcross.errors import MoodcrossError
 
@@ -89,6 +94,8 @@ def prepare(out: Path, config: StudyConfig, *, resume: bool, force: bool,
     """Create, replace (--force) or check for resuming (--resume) the run directory `out`."""
     if out.exists() and not out.is_dir():
         raise MoodcrossError(f"{out}: exists and is not a folder")
+    if out.is_dir():
+        lock(out)  # before anything is read or removed: one run at a time in a directory
     existing = out.exists() and any(out.iterdir())
     if resume:
         if not out.exists():
@@ -114,11 +121,36 @@ def prepare(out: Path, config: StudyConfig, *, resume: bool, force: bool,
                                  "did not write; refusing to replace it (move it away first)")
         _empty(out)
     out.mkdir(parents=True, exist_ok=True)
+    lock(out)
     (out / MARKER).write_text(json.dumps({"format": FORMAT, "version": FORMAT_VERSION}) + "\n",
                               encoding="utf-8")
     (out / "parts").mkdir(exist_ok=True)
     (out / "config.toml").write_text(to_toml(config), encoding="utf-8")
     return out
+
+
+_locks: dict[Path, int] = {}
+
+
+def lock(out: Path) -> None:
+    """Hold an exclusive lock on the directory until `unlock` (or this process and its
+    workers, which inherit it, are gone): a second run or resume of it is refused."""
+    if out in _locks or fcntl is None:
+        return
+    fd = os.open(out, os.O_RDONLY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        os.close(fd)
+        raise MoodcrossError(f"{out}: in use by another moodcross run; wait for it to end or "
+                             "stop it first") from None
+    _locks[out] = fd
+
+
+def unlock(out: Path) -> None:
+    fd = _locks.pop(out, None)
+    if fd is not None:
+        os.close(fd)
 
 
 def _check_resume(out: Path, config: StudyConfig) -> None:

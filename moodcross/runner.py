@@ -133,6 +133,14 @@ def run_study(config: StudyConfig, settings: RunSettings, *, report: bool = Fals
     _check_size(config, settings)
     out = settings.out if settings.out is not None else default_out(config)
     try:
+        return _execute(config, settings, out, inputs, report)
+    finally:
+        rundir.unlock(out)
+
+
+def _execute(config: StudyConfig, settings: RunSettings, out: Path,
+             inputs: dict[str, dict[str, str]], report: bool) -> Path:
+    try:
         run_dir = rundir.prepare(out, config, resume=settings.resume, force=settings.force,
                                  config_file=settings.config_file)
         if settings.resume:

@@ -254,3 +254,25 @@ def test_a_report_that_fails_leaves_report_failed(tmp_path: Path, monkeypatch) -
 def test_version() -> None:
     proc = cli("--version")
     assert proc.stdout.startswith("moodcross ") and np.char.isdigit(proc.stdout.split()[1][0])
+
+
+def test_a_run_directory_in_use_is_refused(tmp_path: Path, monkeypatch, capsys) -> None:
+    from moodcross import rundir
+    from moodcross.config import parse_config
+
+    monkeypatch.chdir(tmp_path)
+    run = rundir.prepare(tmp_path / "run", parse_config(SMALL), resume=False, force=False)
+    rundir.unlock(run)
+    holder = subprocess.Popen([sys.executable, "-c", "import fcntl, os, sys, time; "
+                               f"fd = os.open({str(run)!r}, os.O_RDONLY); "
+                               "fcntl.flock(fd, fcntl.LOCK_EX); print(1, flush=True); "
+                               "time.sleep(60)"], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout is not None and holder.stdout.readline().strip() == "1"
+        before = sorted(p.name for p in run.rglob("*"))
+        code, err = inproc(capsys, "run", "--out", "run", "--resume", "--quiet", "--no-report")
+        assert code == 2 and "run: in use by another moodcross run" in err
+        assert sorted(p.name for p in run.rglob("*")) == before
+    finally:
+        holder.kill()
+        holder.wait()
