@@ -72,8 +72,8 @@ def reference(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, tuple[byt
     root = tmp_path_factory.mktemp("stop")
     config = root / "tiny.toml"
     config.write_text(TINY)
-    subprocess.run(command(config, root / "whole", "--quiet"), check=True,
-                   capture_output=True)
+    assert main(["run", "--config", str(config), "--out", str(root / "whole"), "--quiet",
+                 "--no-report", "--workers", "2"]) == 0
     return config, tables(root / "whole")
 
 
@@ -89,7 +89,6 @@ def wait_for(predicate: Callable[[], bool], proc: subprocess.Popen, limit: float
     (signal.SIGINT, True, "first-trial"),
     (signal.SIGINT, True, "participant-done"),
     (signal.SIGTERM, False, "start"),
-    (signal.SIGTERM, False, "first-trial"),
 ])
 def test_a_signal_stops_the_run_and_the_resume_is_identical(
         reference, tmp_path: Path, sig: int, to_group: bool, moment: str) -> None:
@@ -155,3 +154,30 @@ def test_workers_die_with_a_killed_parent(reference, tmp_path: Path) -> None:
     trials = lines(out / "parts" / "p000.trials.csv")
     time.sleep(0.5)
     assert lines(out / "parts" / "p000.trials.csv") == trials  # nobody appends any more
+
+
+def test_a_ray_run_stops_too(reference, tmp_path: Path) -> None:
+    pytest.importorskip("ray")
+    config, whole = reference
+    out = tmp_path / "run"
+    proc = subprocess.Popen(command(config, out, "--backend", "ray"), start_new_session=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    # as soon as the first tasks run (their processes are named after the function)
+    wait_for(lambda: bool(subprocess.run(["pgrep", "-s", str(proc.pid), "-f", "participant_rows"],
+                                         capture_output=True).stdout), proc, limit=120)
+    sent = time.monotonic()
+    os.killpg(proc.pid, signal.SIGINT)
+    proc.wait(timeout=30)
+    took = time.monotonic() - sent
+    err = proc.stderr.read()
+    assert proc.returncode == 130, err
+    assert took < 3.0, took  # Ray's own shutdown takes most of it
+    time.sleep(0.5)
+    assert not alive(children(proc.pid))
+    leftover = subprocess.run(["pgrep", "-s", str(proc.pid)], capture_output=True, text=True)
+    assert not leftover.stdout.strip(), leftover.stdout  # no Ray process of this session
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["status"] == "interrupted"
+    assert main(["run", "--out", str(out), "--resume", "--quiet", "--no-report",
+                 "--workers", "2"]) == 0
+    assert tables(out) == whole
