@@ -49,6 +49,11 @@ _PACKAGES = ("moodcross", "eclipse-sumo", "libsumo", "sumolib", "torch", "numpy"
              "pandas", "scipy", "statsmodels", "matplotlib", "tqdm")
 
 
+# the manifest helpers by their old names (moodcross.play's study directory uses them)
+_read_manifest = rundir.read_manifest
+_write_manifest = rundir.write_manifest
+
+
 def default_out(config: StudyConfig) -> Path:
     """runs/<network>-<driver>-seed<N>, with -2, -3, ... appended if that exists already."""
     net = Path(config.network.spec).name.removesuffix(".toml").removesuffix(".net.xml")
