@@ -101,13 +101,14 @@ def _commit() -> str | None:
 def input_files(config: StudyConfig) -> list[tuple[str, Path]]:
     """(role, path) of every file the run reads besides its own run directory."""
     from drivers.registry import input_paths
+    from sumo_net.netbuild import NETWORKS_DIR
 
+    name = config.network.spec
     spec = study_network(config)
     files = [("network.net", spec.net_file)]
-    if not config.network.spec.endswith(".net.xml"):
-        source = Path(config.network.spec)
-        files.insert(0, ("network.spec", source if looks_like_path(config.network.spec)
-                         else spec.net_file.with_suffix("").with_suffix(".toml")))
+    if not name.endswith(".net.xml"):  # the spec file: a path, or a shipped network's own
+        files.insert(0, ("network.spec", Path(name) if looks_like_path(name)
+                         else NETWORKS_DIR / name / f"{name}.toml"))
     if spec.route_file is not None:
         files.append(("network.routes", spec.route_file))
     for name, path in input_paths(config.driver.name, dict(config.driver.params)).items():
