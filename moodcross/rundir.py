@@ -41,12 +41,12 @@ _INSIDE = {
 
 def is_run_dir(path: Path) -> bool:
     """True if moodcross created `path` (its marker, or a manifest naming the format)."""
-    for name, key in ((MARKER, "format"), ("manifest.json", "format")):
+    for name in (MARKER, "manifest.json"):
         try:
             data = json.loads((path / name).read_text(encoding="utf-8"))
         except (OSError, ValueError):
             continue
-        if isinstance(data, dict) and data.get(key) == FORMAT:
+        if isinstance(data, dict) and data.get("format") == FORMAT:
             return True
     return False
 
@@ -135,7 +135,8 @@ _locks: dict[Path, int] = {}
 def lock(out: Path) -> None:
     """Hold an exclusive lock on the directory until `unlock` (or this process and its
     workers, which inherit it, are gone): a second run or resume of it is refused."""
-    if out in _locks or fcntl is None:
+    key = out.resolve()
+    if key in _locks or fcntl is None:
         return
     fd = os.open(out, os.O_RDONLY)
     try:
@@ -144,11 +145,11 @@ def lock(out: Path) -> None:
         os.close(fd)
         raise MoodcrossError(f"{out}: in use by another moodcross run; wait for it to end or "
                              "stop it first") from None
-    _locks[out] = fd
+    _locks[key] = fd
 
 
 def unlock(out: Path) -> None:
-    fd = _locks.pop(out, None)
+    fd = _locks.pop(out.resolve(), None)
     if fd is not None:
         os.close(fd)
 

@@ -99,10 +99,12 @@ def _write(root: Path, name: str, content: str | bytes) -> None:
         path.write_text(content)
 
 
-def _made_run(root: Path, name: str = "old", extra: str = "") -> Path:
+def _made_run(root: Path, name: str = "old") -> Path:
     """A run directory as `moodcross run` creates it (marker, config, parts), no trials."""
     config = parse_config(SMALL, source="small.toml", base_dir=root)
-    return rundir.prepare(root / name, config, resume=False, force=False)
+    out = rundir.prepare(root / name, config, resume=False, force=False)
+    rundir.unlock(out)  # made "by an earlier run", which has ended
+    return out
 
 
 def foreign_in_run(root: Path) -> None:
@@ -112,7 +114,7 @@ def foreign_in_run(root: Path) -> None:
 def run_in_cwd(root: Path) -> None:
     config = parse_config(SMALL, source="small.toml", base_dir=root)
     (root / "here").mkdir()
-    rundir.prepare(root / "here", config, resume=False, force=False)
+    rundir.unlock(rundir.prepare(root / "here", config, resume=False, force=False))
     (root / "here" / "small.toml").write_text(SMALL)
 
 
