@@ -2,10 +2,11 @@
 process, sent while the first trials run and once a participant has finished; and how fast
 the workers die when the main process is SIGKILLed.
 
-    python scripts/bench_stop.py [--repeats 3]
+    python scripts/bench_stop.py [--repeats 3] [--ray]
 
 Last line: one JSON object with the worst and median exit times (s), the worst time for
-the workers to die after a SIGKILL of their parent, and the processes left behind (must be 0).
+the workers to die after a SIGKILL of their parent, and the processes left behind (must be 0);
+with --ray also one SIGINT of a Ray run, once its first tasks run.
 """
 
 from __future__ import annotations
@@ -54,14 +55,25 @@ def moment_reached(out: Path, moment: str) -> bool:
     return any((out / "parts").glob("p*.done")) if (out / "parts").exists() else False
 
 
-def one(root: Path, k: int, sig: int, moment: str) -> tuple[float, int]:
+def moment_reached_ray(pid: int) -> bool:
+    """Ray's task processes are named after the function they run."""
+    found = subprocess.run(["pgrep", "-s", str(pid), "-f", "participant_rows"],
+                           capture_output=True)
+    return bool(found.stdout)
+
+
+def one(root: Path, k: int, sig: int, moment: str, *extra: str) -> tuple[float, int]:
     """Seconds from the signal to the exit (SIGKILL: to the last worker's death), orphans."""
     out = root / f"run{k}"
     proc = subprocess.Popen([sys.executable, "-m", "moodcross.cli", "run", "--config",
                              str(root / "study.toml"), "--out", str(out), "--quiet",
-                             "--no-report", "--workers", "2"], start_new_session=True,
+                             "--no-report", "--workers", "2", *extra], start_new_session=True,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    while not moment_reached(out, moment):
+    if moment == "ray-tasks":
+        while not moment_reached_ray(proc.pid):
+            time.sleep(0.01)
+        moment = "started"
+    while moment != "started" and not moment_reached(out, moment):
         if proc.poll() is not None:
             raise SystemExit(f"the run ended before {moment}")
         time.sleep(0.002)
@@ -83,9 +95,11 @@ def one(root: Path, k: int, sig: int, moment: str) -> tuple[float, int]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--ray", action="store_true", help="also stop one Ray run")
     args = parser.parse_args()
     times: dict[str, list[float]] = {"SIGINT": [], "SIGTERM": [], "SIGKILL": []}
     orphans = 0
+    ray_took = 0.0
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
         (root / "study.toml").write_text(STUDY)
@@ -99,12 +113,18 @@ def main() -> None:
                     orphans += left
                     print(f"{signal.Signals(sig).name:7s} at {moment:16s} {took:.3f} s, "
                           f"{left} process(es) left", flush=True)
+        if args.ray:
+            k += 1
+            ray_took, left = one(root, k, signal.SIGINT, "ray-tasks", "--backend", "ray")
+            orphans += left
+            print(f"SIGINT  of a Ray run {ray_took:.3f} s, {left} process(es) left", flush=True)
     result = {
         "sigint_exit_s_max": round(max(times["SIGINT"]), 3),
         "sigint_exit_s_median": round(statistics.median(times["SIGINT"]), 3),
         "sigterm_exit_s_max": round(max(times["SIGTERM"]), 3),
         "sigterm_exit_s_median": round(statistics.median(times["SIGTERM"]), 3),
         "workers_dead_after_sigkill_s_max": round(max(times["SIGKILL"]), 3),
+        "ray_sigint_exit_s": round(ray_took, 3) if args.ray else None,
         "processes_left": orphans,
         "runs": k,
     }
