@@ -4,8 +4,10 @@ mistake (each package's one error class) becomes one line on stderr and exit sta
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
+from typing import NoReturn
 
 from drivers.base import DriverError
 from sumo_net.errors import NetworkError
@@ -57,17 +59,42 @@ def cmd_run(args: argparse.Namespace) -> int:
 def cmd_report(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from moodcross.errors import MoodcrossError
     from moodcross.report import write_report
 
-    out = write_report(Path(args.run_dir))
+    run_dir = Path(args.run_dir)
+    if not run_dir.is_dir():
+        raise MoodcrossError(f"{run_dir}: no such run directory")
+    try:
+        out = write_report(run_dir)
+    except OSError as exc:  # report/ is a file, or the run directory is read-only
+        raise MoodcrossError(f"{exc.filename or run_dir / 'report'}: cannot write the report: "
+                             f"{exc.strerror or exc}") from None
     print(f"report written to {out / 'report.md'}")
     return 0
 
 
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return f"moodcross {version('moodcross')}"
+    except PackageNotFoundError:
+        return "moodcross (not installed)"
+
+
+class _Parser(argparse.ArgumentParser):
+    """Usage mistakes in one line too (argparse's default adds the usage block)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="moodcross",
         description="Rerun the mood-inducing-music driving study on a SUMO crossing.")
+    parser.add_argument("--version", action="version", version=_version())
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     run = sub.add_parser("run", help="run the study (default: the paper's full study)")
@@ -130,13 +157,21 @@ def _attach_route_values(argv: Sequence[str]) -> list[str]:
 def main(argv: Sequence[str] | None = None) -> int:
     argv = _attach_route_values(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
+    args.argv = ["moodcross", *(sys.argv[1:] if argv is None else argv)]
     try:
         return int(args.func(args))
     except Exception as exc:
         if not _is_user_error(exc):
             raise
-        print(f"moodcross: error: {exc}", file=sys.stderr)
-        return 2
+        code = getattr(exc, "exit_code", None)  # a run stopped by a signal: 128 + signal
+        print(f"moodcross: {'' if code else 'error: '}{exc}", file=sys.stderr)
+        if code and argv is None:
+            # the program itself (not a caller in Python): everything is on disk, so skip
+            # torch's ~1 s interpreter teardown and exit now, as a stop request asks
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(code)
+        return int(code or 2)
     except KeyboardInterrupt:
         print("moodcross: interrupted", file=sys.stderr)
         return 130
