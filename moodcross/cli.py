@@ -14,7 +14,7 @@ from sumo_net.errors import NetworkError
 # class of a module that never loaded cannot have been raised, and check-net should not pay
 # for importing torch or matplotlib.
 _ERROR_CLASSES = (("av_agent", "AgentError"), ("moodcross.errors", "MoodcrossError"),
-                  ("moodcross.report", "ReportError"))
+                  ("moodcross.analysis.report", "ReportError"))
 
 
 def _is_user_error(exc: BaseException) -> bool:
@@ -57,7 +57,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 def cmd_report(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from moodcross.report import write_report
+    from moodcross.analysis.report import write_report
 
     out = write_report(Path(args.run_dir))
     print(f"report written to {out / 'report.md'}")

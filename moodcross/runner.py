@@ -405,12 +405,12 @@ def run_from_cli(args) -> int:
     if not settings.quiet:
         import pandas as pd
 
-        from moodcross.analysis import summary_table
+        from moodcross.analysis.study import summary_table
 
         print(f"\nrun directory: {run_dir}")
         print(summary_table(pd.read_csv(run_dir / "trials.csv")))
     if not args.no_report:
-        from moodcross.report import write_report
+        from moodcross.analysis.report import write_report
 
         report = write_report(run_dir)
         if not settings.quiet:

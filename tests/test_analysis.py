@@ -11,10 +11,10 @@ import pandas as pd
 import pytest
 from statsmodels.stats.power import TTestIndPower
 
-from moodcross import analysis
-from moodcross.analysis_load import load_run
-from moodcross.analysis_power import power_analysis, robustness, subsample_size
-from moodcross.analysis_synth import SynthEffects, write_synthetic_run
+from moodcross.analysis import study as analysis
+from moodcross.analysis.load import load_run
+from moodcross.analysis.power import power_analysis, robustness, subsample_size
+from moodcross.analysis.synth import SynthEffects, write_synthetic_run
 
 NAN = float("nan")
 

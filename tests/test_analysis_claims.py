@@ -10,8 +10,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from moodcross.analysis import analyse
-from moodcross.analysis_claims import (
+from moodcross.analysis.claims import (
     NOT_REPRODUCED,
     NOT_TESTABLE,
     ORDER,
@@ -20,8 +19,9 @@ from moodcross.analysis_claims import (
     RULES,
     claims,
 )
-from moodcross.analysis_load import load_run
-from moodcross.analysis_synth import SynthEffects, write_synthetic_run
+from moodcross.analysis.load import load_run
+from moodcross.analysis.study import analyse
+from moodcross.analysis.synth import SynthEffects, write_synthetic_run
 
 PAPER_TEXT = Path("/work/shared/paper/000_86d6da6c15fd9996.txt")
 

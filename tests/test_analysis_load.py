@@ -7,10 +7,10 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from moodcross.analysis_load import load_run
-from moodcross.analysis_synth import write_synthetic_run
+from moodcross.analysis.load import load_run
+from moodcross.analysis.report import ReportError, write_report
+from moodcross.analysis.synth import write_synthetic_run
 from moodcross.errors import MoodcrossError
-from moodcross.report import ReportError, write_report
 
 
 @pytest.fixture

@@ -1,4 +1,4 @@
-"""The generic tests of moodcross.analysis_stats on small arrays with known answers."""
+"""The generic tests of moodcross.analysis.stats on small arrays with known answers."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pandas as pd
 import pytest
 from scipy import stats
 
-from moodcross.analysis_stats import (
+from moodcross.analysis.stats import (
     chi_square,
     cohens_d,
     describe,

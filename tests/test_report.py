@@ -13,10 +13,10 @@ import matplotlib.image
 import pandas as pd
 import pytest
 
-from moodcross.analysis_claims import NOT_REPRODUCED, NOT_TESTABLE, REPRODUCED
-from moodcross.analysis_synth import SynthEffects, write_synthetic_run
-from moodcross.report import STATS_KEYS, write_report
-from moodcross.report_style import FIGURE_FILES
+from moodcross.analysis.claims import NOT_REPRODUCED, NOT_TESTABLE, REPRODUCED
+from moodcross.analysis.report import STATS_KEYS, write_report
+from moodcross.analysis.style import FIGURE_FILES
+from moodcross.analysis.synth import SynthEffects, write_synthetic_run
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 DOCS = Path(__file__).resolve().parents[1] / "docs" / "report.md"
@@ -135,7 +135,7 @@ FULL_STUDY = """
 import sys, time
 from pathlib import Path
 start = time.perf_counter()
-from moodcross.report import write_report
+from moodcross.analysis.report import write_report
 write_report(Path(sys.argv[1]))
 elapsed = time.perf_counter() - start
 bad = sorted(m for m in sys.modules

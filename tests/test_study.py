@@ -228,7 +228,7 @@ FIGURES = ("fig3_completion_by_phase.png", "fig4_completion_by_mood.png",
 def test_run_ends_with_the_report_of_its_real_records(tmp_path: Path) -> None:
     import json
 
-    from moodcross.report import STATS_KEYS
+    from moodcross.analysis.report import STATS_KEYS
 
     # 8 blocks of 2 trials: both models meet both moods in the exploitation half
     config = tmp_path / "eight.toml"
@@ -258,7 +258,8 @@ def test_run_ends_with_the_report_of_its_real_records(tmp_path: Path) -> None:
 
 
 def test_the_analysis_reads_the_columns_the_runner_writes() -> None:
-    from moodcross import analysis_load, records
+    from moodcross import records
+    from moodcross.analysis import load as analysis_load
 
     assert tuple(analysis_load.TRIAL_COLUMNS) == records.TRIAL_COLUMNS
     assert tuple(analysis_load.DECISION_COLUMNS) == records.DECISION_COLUMNS

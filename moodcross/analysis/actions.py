@@ -11,8 +11,8 @@ from typing import Any
 
 import pandas as pd
 
-from moodcross.analysis_load import ACTIONS, MOODS
-from moodcross.analysis_stats import chi_square, proportion
+from moodcross.analysis.load import ACTIONS, MOODS
+from moodcross.analysis.stats import chi_square, proportion
 
 LEARNED = ("unaware", "aware")
 

@@ -2,9 +2,9 @@
 
 Headless: figures are `matplotlib.figure.Figure` objects rendered by the Agg canvas, without
 pyplot, so no display and no global backend switch are involved. Every figure reads only the
-plain-data output of `moodcross.analysis.analyse`; nothing is recomputed here.
+plain-data output of `moodcross.analysis.study.analyse`; nothing is recomputed here.
 
-Colours and labels are fixed across figures (`moodcross.report_style`).
+Colours and labels are fixed across figures (`moodcross.analysis.style`).
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from typing import Any
 
 from matplotlib.figure import Figure
 
-from moodcross.report_style import (
+from moodcross.analysis.style import (
     ACTIONS,
     COLORS,
     DPI,

@@ -1,6 +1,6 @@
 """The study's statistics (paper, section IV) from validated record tables.
 
-Pure functions: each takes the parsed tables of `moodcross.analysis_load` and returns plain
+Pure functions: each takes the parsed tables of `moodcross.analysis.load` and returns plain
 dicts (JSON-ready: floats, ints, strings, lists, None), so figures and report only format
 them. `analyse(run)` collects all of them under the top-level keys of `stats.json`.
 
@@ -21,10 +21,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from moodcross.analysis_actions import LEARNED, action_frequencies, early_brake, with_mood
-from moodcross.analysis_load import MOODS, PHASES, ReportError, RunData
-from moodcross.analysis_power import power_analysis, robustness
-from moodcross.analysis_stats import (
+from moodcross.analysis.actions import LEARNED, action_frequencies, early_brake, with_mood
+from moodcross.analysis.load import MOODS, PHASES, ReportError, RunData
+from moodcross.analysis.power import power_analysis, robustness
+from moodcross.analysis.stats import (
     chi_square,
     describe,
     fisher,

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from moodcross.analysis_stats import ALPHA, two_sample
+from moodcross.analysis.stats import ALPHA, two_sample
 
 POWER = 0.8
 SUBSAMPLES = 10

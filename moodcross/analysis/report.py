@@ -1,8 +1,8 @@
 """`moodcross report RUN_DIR`: statistics, figures, report.md and stats.json of a run.
 
-One-way flow: `analysis_load.load_run` (read + validate trials.csv, decisions.csv,
-config.toml) -> `analysis.analyse` + `analysis_claims.claims` (plain dicts) ->
-`figures.write_figures` (PNG, headless) -> `report_markdown.render` and stats.json here.
+One-way flow: `load.load_run` (read + validate trials.csv, decisions.csv,
+config.toml) -> `study.analyse` + `claims.claims` (plain dicts) ->
+`figures.write_figures` (PNG, headless) -> `markdown.render` and stats.json here.
 
 Public API: `write_report(run_dir) -> Path`, `build_stats(run) -> dict`, `ReportError`,
 `summary_table(trials) -> str`, `STATS_KEYS`. Nothing here imports torch or libsumo.
@@ -17,11 +17,11 @@ from typing import Any
 
 import numpy as np
 
-from moodcross.analysis import analyse, summary_table
-from moodcross.analysis_claims import claims
-from moodcross.analysis_load import ReportError, RunData, load_run
-from moodcross.figures import FIGURE_FILES, write_figures
-from moodcross.report_markdown import render
+from moodcross.analysis.claims import claims
+from moodcross.analysis.figures import FIGURE_FILES, write_figures
+from moodcross.analysis.load import ReportError, RunData, load_run
+from moodcross.analysis.markdown import render
+from moodcross.analysis.study import analyse, summary_table
 
 __all__ = ["STATS_KEYS", "ReportError", "build_stats", "summary_table", "write_report"]
 

@@ -8,9 +8,9 @@ from __future__ import annotations
 
 from typing import Any
 
-from moodcross.analysis_claims import ORDER, format_p
-from moodcross.analysis_claims import format_num as fn
-from moodcross.report_style import ACTIONS, FIGURE_FILES, LABELS, MODELS, MOODS, PHASES
+from moodcross.analysis.claims import ORDER, format_p
+from moodcross.analysis.claims import format_num as fn
+from moodcross.analysis.style import ACTIONS, FIGURE_FILES, LABELS, MODELS, MOODS, PHASES
 
 
 def fp(p: float | None) -> str:
