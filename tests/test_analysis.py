@@ -238,8 +238,9 @@ def test_early_brake_counts_only_learned_models_at_start_and_mid(three_trials):
     )
     e = analysis.early_brake(dec)
     assert (e["unaware"]["k"], e["unaware"]["n"]) == (1, 100)
+    # 1 of 1: the Wald SE is 0, the Wilson interval is [1 / (1 + z^2), 1] = [0.2065, 1]
     assert e["unaware"]["by_point"]["start"] == pytest.approx(
-        {"n": 1, "k": 1, "rate": 1.0, "se": 0.0}
+        {"n": 1, "k": 1, "rate": 1.0, "se": 0.0, "ci_low": 0.20654, "ci_high": 1.0}, abs=1e-5
     )
     assert (e["aware"]["k"], e["aware"]["n"], e["aware"]["rate"]) == (0, 50, 0.0)
 

@@ -20,6 +20,7 @@ from moodcross.analysis.claims import (
     claims,
 )
 from moodcross.analysis.load import load_run
+from moodcross.analysis.participant_claims import RULES_PARTICIPANT
 from moodcross.analysis.study import analyse
 from moodcross.analysis.synth import SynthEffects, write_synthetic_run
 
@@ -46,16 +47,32 @@ def verdicts(stats: dict) -> dict[int, str]:
     return {c["id"]: c["verdict"] for c in claims(stats)}
 
 
+def participant_verdicts(stats: dict) -> dict[int, str]:
+    return {c["id"]: c["verdict_participant"] for c in claims(stats)}
+
+
 def test_one_row_per_claim_with_quote_rule_and_verdict(planted):
     rows = claims(planted)
-    assert [r["id"] for r in rows] == [1, 2, 3, 4, 5, 6]
+    assert [r["id"] for r in rows] == [1, 2, 3, 4, 5, 6, 7]
     for r in rows:
         assert r["verdict"] in (REPRODUCED, NOT_REPRODUCED, NOT_TESTABLE)
+        assert r["verdict_participant"] in (REPRODUCED, NOT_REPRODUCED, NOT_TESTABLE)
         assert r["paper"] and r["rule"] and r["observed"]
+        assert r["rule_participant"] and r["observed_participant"]
 
 
 def test_planted_effects_reproduce_every_claim(planted):
-    assert verdicts(planted) == dict.fromkeys(range(1, 7), REPRODUCED)
+    # the synthetic aware model takes more FAST at points 1-2, so claim 7 (no difference
+    # there) fails at both levels, as it should
+    expected = dict.fromkeys(range(1, 7), REPRODUCED) | {7: NOT_REPRODUCED}
+    assert verdicts(planted) == expected
+    assert participant_verdicts(planted) == expected
+
+
+def test_no_difference_at_points_1_2_reproduces_claim_7(tmp_path):
+    fx = SynthEffects(fast_shift=0.0)
+    stats = _stats(tmp_path / "same", participants=8, seed=3, effects=fx)
+    assert verdicts(stats)[7] == participant_verdicts(stats)[7] == REPRODUCED
 
 
 def test_null_effects_do_not_reproduce_model_claims(tmp_path):
@@ -79,7 +96,9 @@ def test_exploration_only_run_is_not_testable(tmp_path):
     decisions = pd.read_csv(run_dir / "decisions.csv", dtype=str, keep_default_na=False)
     trials[trials["phase"] == "explore"].to_csv(run_dir / "trials.csv", index=False)
     decisions[decisions["model"] == "random"].to_csv(run_dir / "decisions.csv", index=False)
-    assert verdicts(analyse(load_run(run_dir))) == dict.fromkeys(range(1, 7), NOT_TESTABLE)
+    stats = analyse(load_run(run_dir))
+    assert verdicts(stats) == dict.fromkeys(range(1, 8), NOT_TESTABLE)
+    assert participant_verdicts(stats) == dict.fromkeys(range(1, 8), NOT_TESTABLE)
 
 
 def test_claim1_needs_every_p_below_0001(planted):
@@ -160,7 +179,7 @@ def test_claim6_one_sided_fisher_at_005(planted, p, verdict):
 def test_rules_are_documented():
     doc = Path(__file__).resolve().parents[1] / "docs" / "report.md"
     text = " ".join(doc.read_text().split())
-    for rule in (*RULES.values(), ORDER):
+    for rule in (*RULES.values(), *RULES_PARTICIPANT.values(), ORDER):
         assert rule in text
 
 

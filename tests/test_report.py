@@ -28,6 +28,8 @@ EXPECTED_FIGURES = {
     "fig7_stopline_actions.png",
     "fig8_crash_rates.png",
     "learning_curve.png",
+    "fig9_early_actions.png",
+    "participant_gains.png",
 }
 
 
@@ -68,7 +70,7 @@ def test_every_figure_is_a_valid_nonempty_png(report_dir):
 def test_stats_json_has_documented_keys_and_is_strict_json(report_dir):
     stats = _strict_json(report_dir / "stats.json")
     assert tuple(stats) == STATS_KEYS
-    assert stats["schema"] == "moodcross-report/1"
+    assert stats["schema"] == "moodcross-report/2"
     assert stats["figures"] == FIGURE_FILES
     assert stats["run"]["participants"] == 6 and stats["run"]["n_trials"] == 6 * 192
 
@@ -87,10 +89,11 @@ def _claims_rows(markdown: str) -> list[list[str]]:
 def test_claims_table_has_a_verdict_per_claim(report_dir):
     markdown = (report_dir / "report.md").read_text(encoding="utf-8")
     rows = _claims_rows(markdown)
-    assert [r[0] for r in rows] == ["1", "2", "3", "4", "5", "6"]
+    assert [r[0] for r in rows] == ["1", "2", "3", "4", "5", "6", "7"]
     stats = _strict_json(report_dir / "stats.json")
     for row, claim in zip(rows, stats["claims"], strict=True):
-        assert row[-1] == f"**{claim['verdict']}**"
+        assert row[4] == f"**{claim['verdict']}**"  # pooled, as the paper
+        assert row[-1] == f"**{claim['verdict_participant']}**"
         assert claim["verdict"] in (REPRODUCED, NOT_REPRODUCED, NOT_TESTABLE)
         assert claim["paper"][0]["quote"][:40] in row[2]
 

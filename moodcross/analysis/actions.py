@@ -12,7 +12,7 @@ from typing import Any
 import pandas as pd
 
 from moodcross.analysis.load import ACTIONS, MOODS
-from moodcross.analysis.stats import chi_square, proportion
+from moodcross.analysis.stats import chi_square, proportion, wilson
 
 LEARNED = ("unaware", "aware")
 
@@ -36,6 +36,13 @@ def _counts(dec: pd.DataFrame) -> dict[str, int]:
 def _shares(counts: dict[str, int]) -> dict[str, float | None]:
     n = sum(counts.values())
     return {a: (k / n if n else None) for a, k in counts.items()}
+
+
+def _share_ci(counts: dict[str, int]) -> dict[str, list[float | None]]:
+    """95% Wilson interval of each action's share (the decisions of a trial are not
+    independent, so read it as a lower bound on the uncertainty)."""
+    n = sum(counts.values())
+    return {a: list(wilson(k, n)) for a, k in counts.items()}
 
 
 def _per_action(by_model: dict[str, dict[str, int]]) -> dict[str, Any]:
@@ -73,6 +80,7 @@ def action_frequencies(
         "point": point or "all",
         "counts": counts,
         "shares": {m: {d: _shares(counts[m][d]) for d in MOODS} for m in LEARNED},
+        "share_ci": {m: {d: _share_ci(counts[m][d]) for d in MOODS} for m in LEARNED},
         "pooled_counts": pooled,
         "pooled_shares": {m: _shares(pooled[m]) for m in LEARNED},
         "by_mood": {

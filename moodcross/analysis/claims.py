@@ -74,6 +74,14 @@ PAPER: dict[int, list[tuple[str, str]]] = {  # (where in the paper, verbatim wor
             "recklessly",
         ),
     ],
+    7: [
+        (
+            "Sec. IV-B",
+            "additional breakdown by type of background music (happy vs. [...] sad) does not "
+            "reveal statistically significant differences between the models with respect to "
+            "the combination of action [...] music condition for the first two decision points",
+        )
+    ],
 }
 
 #: The order every rule applies (docs/report.md): data missing -> not testable here; claimed
@@ -117,6 +125,12 @@ RULES = {
         "significantly higher than the unaware one: one-sided Fisher exact test (H1: aware "
         "higher) p >= 0.05"
     ),
+    7: (
+        "data: both learned models have decisions at points start and mid under both moods; "
+        "reproduced iff none of the 4 model x action chi-square tests (points start, mid x "
+        "happy, sad music) has p < 0.05 (a table in which both models took one and the same "
+        "action shows no difference)"
+    ),
 }
 
 CLAIMS = {
@@ -126,6 +140,7 @@ CLAIMS = {
     4: "fewer SLOW and more FAST and BRAKE actions for the aware model",
     5: "no BRAKE at decision points 1-2 after learning",
     6: "crash rate not higher for the aware model",
+    7: "no action differences between the models at decision points 1-2, within each music",
 }
 
 FIGURES = {
@@ -135,6 +150,7 @@ FIGURES = {
     4: "fig6_action_frequencies.png",
     5: None,
     6: "fig8_crash_rates.png",
+    7: "fig9_early_actions.png",
 }
 
 
@@ -142,6 +158,8 @@ def format_p(p: float | None, small: str = ".2g") -> str:
     """A p-value for people: 3 decimals, or `small` (scientific) format below 0.001."""
     if p is None:
         return "n/a"
+    if p <= 0.0:  # underflow: the true p is below the smallest double, never 0
+        return "< 1e-300"
     return format(p, small) if p < 0.001 else f"{p:.3f}"
 
 
@@ -259,12 +277,32 @@ def _claim6(s: dict[str, Any]) -> tuple[str, str]:
     return _decide(data, True, True, data and one["p_value"] >= 0.05), text
 
 
+def _claim7(s: dict[str, Any]) -> tuple[str, str]:
+    early = s["early_actions"]
+    tests = {(p, m): early[p]["by_mood"][m] for p in ("start", "mid") for m in ("happy", "sad")}
+    data = all(
+        sum(early[p]["counts"][model][m].values()) > 0
+        for p, m in tests
+        for model in ("unaware", "aware")
+    )
+    significant = [k for k, t in tests.items() if _p_below(t, 0.05)]
+    text = "; ".join(f"{p}/{m} p = {_p(t['p_value'])}" for (p, m), t in tests.items())
+    return _decide(data, True, True, data and not significant), "model x action: " + text
+
+
 def claims(stats: dict[str, Any]) -> list[dict[str, Any]]:
-    """One row per paper finding: id, claim, paper quote, figure, this run's numbers, verdict."""
-    deciders = {1: _claim1, 2: _claim2, 3: _claim3, 4: _claim4, 5: _claim5, 6: _claim6}
+    """One row per paper finding: id, claim, paper quote, figure, this run's numbers, and two
+    verdicts: the paper's pooled analysis and the participant-level one."""
+    # imported here: the participant-level rules use this module's helpers
+    from moodcross.analysis.participant_claims import DECIDERS as PARTICIPANT
+    from moodcross.analysis.participant_claims import RULES_PARTICIPANT
+
+    deciders = {1: _claim1, 2: _claim2, 3: _claim3, 4: _claim4, 5: _claim5, 6: _claim6,
+                7: _claim7}
     rows = []
     for i, decide in deciders.items():
         verdict, observed = decide(stats)
+        verdict_p, observed_p = PARTICIPANT[i](stats)
         paper = [{"where": where, "quote": quote} for where, quote in PAPER[i]]
         rows.append(
             {
@@ -275,6 +313,9 @@ def claims(stats: dict[str, Any]) -> list[dict[str, Any]]:
                 "observed": observed,
                 "verdict": verdict,
                 "rule": RULES[i],
+                "observed_participant": observed_p,
+                "verdict_participant": verdict_p,
+                "rule_participant": RULES_PARTICIPANT[i],
             }
         )
     return rows

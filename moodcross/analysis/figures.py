@@ -12,8 +12,10 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from moodcross.analysis.claims import format_num
 from moodcross.analysis.style import (
     ACTIONS,
     COLORS,
@@ -25,6 +27,7 @@ from moodcross.analysis.style import (
     PHASES,
     bars,
     headroom,
+    interval,
     legend,
     new_figure,
     note,
@@ -135,39 +138,40 @@ def fig5(stats: dict[str, Any]) -> Figure:
     return fig
 
 
-def _action_figure(freq: dict[str, Any], title: str) -> Figure:
-    fig, axes = new_figure(9.6, 4.2, ncols=3)
+def _action_panels(axes: list[Any], freq: dict[str, Any], label_fn: Any) -> None:
+    """One panel per action: share per model and mood with 95% Wilson intervals, y to 100%."""
     w = 0.36
-    top = max(
-        [v for m in MODELS for d in MOODS for v in freq["shares"][m][d].values() if v is not None]
-        or [0.0]
-    )
     for ax, action in zip(axes, ACTIONS, strict=True):
         for j, model in enumerate(MODELS):
             xs = [i + (j - 0.5) * w for i in range(2)]
-            vals = [
-                None
-                if freq["shares"][model][mood][action] is None
-                else 100 * freq["shares"][model][mood][action]
-                for mood in MOODS
-            ]
-            bars(ax, xs, vals, None, [COLORS[model]] * 2, w, fmt="{:.0f}")
-        per = freq["per_action_by_mood"]
-        ax.set_xticks(
-            range(2),
-            [f"{LABELS[mood]}\np {pval(per[mood][action]['p_value'])}" for mood in MOODS],
-            fontsize=8,
-        )
+            shares = [freq["shares"][model][mood][action] for mood in MOODS]
+            cis = [freq["share_ci"][model][mood][action] for mood in MOODS]
+            vals = [None if v is None else 100 * v for v in shares]
+            errs = [interval(v, *ci) for v, ci in zip(shares, cis, strict=True)]
+            bars(ax, xs, vals, errs, [COLORS[model]] * 2, w, fmt="{:.0f}")
+        ax.set_xticks(range(2), [label_fn(mood, action) for mood in MOODS], fontsize=8)
+        ax.set_ylim(0, 112)  # shares end at 100%; room for the value labels
+        ax.set_yticks(range(0, 101, 20))
+
+
+def _action_figure(freq: dict[str, Any], title: str) -> Figure:
+    fig, axes = new_figure(9.6, 4.4, ncols=3)
+    per = freq["per_action_by_mood"]
+    _action_panels(
+        axes, freq, lambda mood, action: f"{LABELS[mood]}\np {pval(per[mood][action]['p_value'])}"
+    )
+    for ax, action in zip(axes, ACTIONS, strict=True):
         ax.set_title(action, fontsize=10)
-        ax.set_ylim(0, max(10.0, 100 * top * 1.3))
     axes[0].set_ylabel("share of decisions (%)")
     legend(axes[0], MODELS, loc="upper center", ncols=2)
     n = {m: sum(sum(freq["counts"][m][d].values()) for d in MOODS) for m in MODELS}
     fig.suptitle(title, fontsize=10)
     note(
         fig,
-        f"decisions: unaware n = {n['unaware']}, aware n = {n['aware']}; p: 2x2 chi-square "
-        "(that action vs others, unaware vs aware) within the music condition",
+        f"decisions: unaware n = {n['unaware']}, aware n = {n['aware']}; bars: 95% Wilson "
+        "intervals (decisions within a trial are not independent: read them as a lower bound "
+        "on the uncertainty); p: 2x2 chi-square (that action vs others, unaware vs aware) "
+        "within the music condition",
     )
     return fig
 
@@ -194,11 +198,13 @@ def fig8(stats: dict[str, Any]) -> Figure:
     for j, mood in enumerate(MOODS):
         xs = [i + (j - 0.5) * w for i in range(3)]
         vals = [None if c[p][mood]["rate"] is None else 100 * c[p][mood]["rate"] for p in PHASES]
-        errs = [None if c[p][mood]["se"] is None else 100 * c[p][mood]["se"] for p in PHASES]
+        errs = [interval(c[p][mood]["rate"], c[p][mood]["ci_low"], c[p][mood]["ci_high"])
+                for p in PHASES]
         bars(ax, xs, vals, errs, [COLORS[mood]] * 3, w, fmt="{:.1f}")
     ax.set_xticks(range(3), [LABELS[p] for p in PHASES])
     ax.set_ylabel("crash rate (% of trials)")
-    ax.set_title("Fig. 8: AV crash rate per phase, by music (bars: binomial SE)", fontsize=10)
+    ax.set_title("Fig. 8: AV crash rate per phase, by music (bars: 95% Wilson intervals)",
+                 fontsize=10)
     legend(ax, MOODS, loc="upper center", ncols=2)
     two, one = stats["crashes"]["aware_vs_unaware"], stats["crashes"]["aware_higher_one_sided"]
     note(
@@ -208,6 +214,60 @@ def fig8(stats: dict[str, Any]) -> Figure:
     )
     ax.set_ylim(bottom=0)
     headroom(ax, 1.3)
+    return fig
+
+
+def fig9(stats: dict[str, Any]) -> Figure:
+    """Action shares at decision points 1 (start) and 2 (mid): the paper's "no significant
+    differences ... for the first two decision points"."""
+    fig = Figure(figsize=(9.6, 7.4), dpi=DPI, layout="constrained")
+    FigureCanvasAgg(fig)
+    grid = fig.subplots(2, 3, squeeze=False)
+    for row, point in zip(grid, ("start", "mid"), strict=True):
+        freq = stats["early_actions"][point]
+        chi = freq["by_mood"]
+        _action_panels(
+            list(row), freq,
+            lambda mood, action, chi=chi: f"{LABELS[mood]}\np "
+            f"{pval(chi[mood]['p_value'])}",
+        )
+        for ax, action in zip(row, ACTIONS, strict=True):
+            ax.set_title(f"{action} at decision point {1 if point == 'start' else 2} ({point})",
+                         fontsize=9)
+        row[0].set_ylabel("share of decisions (%)")
+    legend(grid[0][0], MODELS, loc="upper center", ncols=2)
+    fig.suptitle("Fig. 9: actions at decision points 1-2 per model and music "
+                 "(bars: 95% Wilson intervals)", fontsize=10)
+    note(fig, "p: 2x3 model x action chi-square within the music condition at that point")
+    return fig
+
+
+def participant_gains(stats: dict[str, Any]) -> Figure:
+    """One dot per participant (sorted), the mean gain and its 95% CI: the evidence the
+    pooled tests hide."""
+    fig, axes = new_figure(10.0, 4.4, ncols=3)
+    c = stats["participant_level"]["completion"]
+    blocks = [("all", "both moods", c["difference"]), ("happy", LABELS["happy"],
+              c["by_mood"]["happy"]), ("sad", LABELS["sad"], c["by_mood"]["sad"])]
+    for ax, (key, label, block) in zip(axes, blocks, strict=True):
+        values = sorted(r["value"] for r in c["per_participant"][key])
+        colour = COLORS.get(key, COLORS["aware"])
+        ax.plot(range(1, len(values) + 1), values, "o", ms=5, color=colour, mec="0.25", mew=0.5)
+        ax.axhline(0, color="0.3", lw=0.8)
+        summary = block["summary"]
+        if summary["mean"] is not None:
+            ax.axhline(summary["mean"], color="0.1", lw=1.2, label="mean")
+            if summary["ci_low"] is not None:
+                ax.axhspan(summary["ci_low"], summary["ci_high"], color="0.5", alpha=0.2, lw=0,
+                           label="95% CI of the mean")
+        zero = sum(v == 0 for v in values)
+        ax.set_title(f"{label}: mean {format_num(summary['mean'], '+.2f')} s, paired t p "
+                     f"{pval(block['paired_t']['p_value'])}\n{zero} of {len(values)} "
+                     "participants with a gain of exactly 0", fontsize=8.5)
+        ax.set_xlabel("participants, sorted by gain")
+    axes[0].set_ylabel("gain = unaware - aware mean time (s)")
+    axes[0].legend(fontsize=8, loc="upper left")
+    fig.suptitle("Per-participant gain of the music-aware model (completed trials)", fontsize=10)
     return fig
 
 
@@ -285,7 +345,9 @@ DRAWERS = {
     "fig6": fig6,
     "fig7": fig7,
     "fig8": fig8,
+    "fig9": fig9,
     "learning_curve": learning_curve,
+    "participant_gains": participant_gains,
 }
 
 

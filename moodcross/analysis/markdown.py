@@ -59,16 +59,40 @@ def _claims(s: dict[str, Any]) -> str:
         quote = "; ".join(f'"{q["quote"]}" ({q["where"]})' for q in c["paper"])
         fig = f"[{c['figure']}]({c['figure']})" if c["figure"] else "table: BRAKE at points 1-2"
         rows.append(
-            [str(c["id"]), c["claim"], quote, f"{c['observed']} ({fig})", f"**{c['verdict']}**"]
+            [
+                str(c["id"]),
+                c["claim"],
+                quote,
+                f"{c['observed']} ({fig})",
+                f"**{c['verdict']}**",
+                c["observed_participant"],
+                f"**{c['verdict_participant']}**",
+            ]
         )
     rules = "\n".join(f"{c['id']}. {c['rule']}" for c in s["claims"])
+    rules_p = "\n".join(f"{c['id']}. {c['rule_participant']}" for c in s["claims"])
+    header = ["#", "claim", "paper's statement", "this run, pooled (as the paper)",
+              "verdict, pooled", "this run, per participant", "verdict, participant level"]
     return (
-        table(["#", "claim", "paper's statement", "this run's figure", "verdict"], rows)
+        table(header, rows)
+        + "\n\n"
+        + TRUST
         + "\n\nVerdict rules (fixed in advance; they read only the statistics). "
         + ORDER
-        + "\n\n"
+        + "\n\nPooled (the paper's analysis: trials pooled over participants, unpaired):\n\n"
         + rules
+        + "\n\nParticipant level (one difference per participant, paired; mixed models with "
+        "a random intercept per participant):\n\n"
+        + rules_p
     )
+
+
+TRUST = (
+    "Which verdict to trust: the participant-level one. The pooled tests treat every trial as "
+    "an independent observation although the trials are nested in participants, each of whom "
+    "met both models; their p-values are therefore too small, the more so the more trials a "
+    "participant gives. The pooled column is kept because it is what the paper reported."
+)
 
 
 def _run(s: dict[str, Any]) -> str:
@@ -94,6 +118,8 @@ def _run(s: dict[str, Any]) -> str:
             str(r["decisions_model_differs_from_phase"]),
         ],
     ]
+    if r.get("junction"):  # one line about the junction control, when the run records it
+        rows.append(["junction", str(r["junction"])])
     return table(["", ""], rows)
 
 
@@ -259,7 +285,9 @@ def _early_brake(s: dict[str, Any]) -> str:
 
 def _crashes(s: dict[str, Any]) -> str:
     c = s["crashes"]
-    cell = lambda d: f"{pct(d['rate'])} +/- {pct(d['se'])} ({d['k']}/{d['n']})"  # noqa: E731
+    cell = lambda d: (  # noqa: E731
+        f"{pct(d['rate'])} [{pct(d['ci_low'])}, {pct(d['ci_high'])}] ({d['k']}/{d['n']})"
+    )
     rows = [
         [LABELS[p], cell(c["by_phase"][p])] + [cell(c["by_phase_mood"][p][m]) for m in MOODS]
         for p in PHASES
@@ -271,7 +299,7 @@ def _crashes(s: dict[str, Any]) -> str:
     tests += [test_row(f"{m}: aware vs unaware", c["within_mood"][m]) for m in MOODS]
     tests.append(test_row("phase x crashed (3x2)", c["phases_chi2"]))
     return (
-        table(["phase", "crash rate +/- SE (all)", "happy", "sad"], rows)
+        table(["phase", "crash rate [95% Wilson CI] (all)", "happy", "sad"], rows)
         + "\n\n"
         + "Fisher's statistic is the odds ratio (a = aware, b = unaware).\n\n"
         + table(TEST_HEADER, tests)
@@ -283,13 +311,16 @@ READING = (
     "Cohen's d = (mean a - mean b) / pooled SD; rank-biserial r = 2 U_a / (n_a n_b) - 1 (> 0: a "
     "tends larger); Cramer's V from the chi-square without continuity correction; risk "
     "difference = rate a - rate b; OLS interactions as coefficient / residual SD. p-values below "
-    '0.001 are printed in scientific notation; "not testable" gives the reason instead of a '
-    "statistic."
+    '0.001 are printed in scientific notation (a p that underflowed to 0 as "< 1e-300"); "not '
+    'testable" gives the reason instead of a statistic.'
 )
 
 
 def render(s: dict[str, Any]) -> str:
     """The whole report.md."""
+    # imported here: that module builds on this one's helpers
+    from moodcross.analysis.markdown_participant import drift_text, render_participant
+
     parts = [
         "# moodcross report",
         "A rerun of Liebman & Stone's music-aware AV study; how every number is computed is "
@@ -328,15 +359,29 @@ def render(s: dict[str, Any]) -> str:
         _actions(s["stopline_actions"]),
         "### BRAKE at decision points 1-2 (start, mid) after learning",
         _early_brake(s),
+        "## Actions at decision points 1-2 (Fig. 9)",
+        figure("fig9", "actions at decision points 1-2"),
+        "The paper: no significant differences between the models in action x music at the "
+        "first two decision points. Per point and music, the 2x3 model x action chi-square:",
+        table(
+            TEST_HEADER,
+            [
+                test_row(f"{p}, {m}: model x action (2x3)", s["early_actions"][p]["by_mood"][m])
+                for p in ("start", "mid")
+                for m in MOODS
+            ],
+        ),
         "## Crash rates (Fig. 8)",
         figure("fig8", "crash rates"),
-        "Crash rate = share of trials ending in a crash (all trials of the phase); "
-        "SE = sqrt(p(1-p)/n).",
+        "Crash rate = share of trials ending in a crash (all trials of the phase), with its "
+        "95% Wilson interval (unlike the SE, it does not shrink to nothing at 0 crashes).",
         _crashes(s),
         "## Learning curve (beyond the paper)",
         figure("learning_curve", "learning curve"),
         "Mean AV completion time per trial number over the participants in that phase (dots) and "
         "per block (line, +/- SE); the exploitation half switches model at its middle, in an order "
         "counterbalanced across participants.",
+        drift_text(s),
+        *render_participant(s),
     ]
     return "\n\n".join(parts) + "\n"

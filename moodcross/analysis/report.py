@@ -25,7 +25,7 @@ from moodcross.analysis.study import analyse, summary_table
 
 __all__ = ["STATS_KEYS", "ReportError", "build_stats", "summary_table", "write_report"]
 
-SCHEMA = "moodcross-report/1"
+SCHEMA = "moodcross-report/2"
 
 #: The top-level keys of stats.json, in order (documented in docs/report.md).
 STATS_KEYS = (
@@ -37,11 +37,13 @@ STATS_KEYS = (
     "speed",
     "actions",
     "stopline_actions",
+    "early_actions",
     "early_brake",
     "crashes",
     "power",
     "robustness",
     "learning_curve",
+    "participant_level",
     "claims",
     "figures",
 )

@@ -69,11 +69,25 @@ def describe(values: Any) -> dict[str, float | int | None]:
 
 
 def proportion(k: int, n: int) -> dict[str, float | int | None]:
-    """k of n, the rate k/n and its binomial standard error sqrt(p(1-p)/n)."""
+    """k of n, the rate k/n, its binomial SE sqrt(p(1-p)/n) and the 95% Wilson interval
+    (`ci_low`, `ci_high`; unlike the SE it does not shrink to nothing at 0 of n)."""
     if n == 0:
-        return {"n": 0, "k": 0, "rate": None, "se": None}
+        return {"n": 0, "k": 0, "rate": None, "se": None, "ci_low": None, "ci_high": None}
     p = k / n
-    return {"n": int(n), "k": int(k), "rate": p, "se": math.sqrt(p * (1 - p) / n)}
+    low, high = wilson(k, n)
+    return {"n": int(n), "k": int(k), "rate": p, "se": math.sqrt(p * (1 - p) / n),
+            "ci_low": low, "ci_high": high}
+
+
+def wilson(k: int, n: int, confidence: float = 0.95) -> tuple[float | None, float | None]:
+    """Wilson score interval of k successes in n; (None, None) when n = 0."""
+    if n <= 0:
+        return None, None
+    z = float(stats.norm.ppf(0.5 + confidence / 2))
+    p = k / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
 
 
 def _clean(values: Any) -> np.ndarray:

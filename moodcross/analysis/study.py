@@ -230,11 +230,16 @@ def run_summary(run: RunData) -> dict[str, Any]:
         "trials_by_phase": {p: int((trials["phase"] == p).sum()) for p in PHASES},
         "timed_out": int(trials["timed_out"].sum()),
         "decisions_model_differs_from_phase": int((expected["model"] != expected_model).sum()),
+        # a place for one line about the junction control (signals, right-of-way rules the
+        # run disabled) once the run directory records it; None: nothing recorded
+        "junction": None,
     }
 
 
 def analyse(run: RunData) -> dict[str, Any]:
     """All statistics of the report (everything in stats.json except `claims` and `figures`)."""
+    from moodcross.analysis.participant import participant_level  # it builds on this module
+
     trials, decisions = run.trials, run.decisions
     phases = phase_tests(trials)
     return {
@@ -245,11 +250,15 @@ def analyse(run: RunData) -> dict[str, Any]:
         "speed": speed(trials),
         "actions": action_frequencies(decisions, trials),
         "stopline_actions": action_frequencies(decisions, trials, point="stopline"),
+        "early_actions": {
+            p: action_frequencies(decisions, trials, point=p) for p in ("start", "mid")
+        },
         "early_brake": early_brake(decisions),
         "crashes": crashes(trials),
         "power": power_analysis(trials, phases["unaware_vs_aware"]["welch_t"]),
         "robustness": robustness(trials, run.seed),
         "learning_curve": learning_curve(trials),
+        "participant_level": participant_level(run),
     }
 
 

@@ -38,7 +38,9 @@ FIGURE_FILES = {
     "fig6": "fig6_action_frequencies.png",
     "fig7": "fig7_stopline_actions.png",
     "fig8": "fig8_crash_rates.png",
+    "fig9": "fig9_early_actions.png",
     "learning_curve": "learning_curve.png",
+    "participant_gains": "participant_gains.png",
 }
 DPI = 110
 PHASES, MOODS, MODELS, ACTIONS = (
@@ -66,18 +68,21 @@ def bars(
     ax: Axes,
     xs: Sequence[float],
     values: Sequence[float | None],
-    errors: Sequence[float | None] | None,
+    errors: Sequence[float | tuple[float, float] | None] | None,
     colors: Sequence[str],
     width: float,
     fmt: str = "{:.2f}",
 ) -> None:
-    """Bars with optional SE error bars and value labels; None draws an 'n/a' marker."""
+    """Bars with optional error bars and value labels; None draws an 'n/a' marker.
+
+    An error is a symmetric half-width (an SE) or a (below, above) pair (an interval)."""
     for i, (x, v, c) in enumerate(zip(xs, values, colors, strict=True)):
         if v is None:
             ax.bar(x, 0.0, width=width, color="none")  # keeps the slot inside the axes
             ax.text(x, 0, "n/a", ha="center", va="bottom", fontsize=8, color="0.4")
             continue
         err = errors[i] if errors is not None else None
+        below, above = err if isinstance(err, tuple) else (err, err)
         ax.bar(
             x,
             v,
@@ -85,11 +90,11 @@ def bars(
             color=c,
             edgecolor="0.25",
             linewidth=0.6,
-            yerr=err if err is not None else None,
+            yerr=[[below], [above]] if err is not None else None,
             capsize=4 if err is not None else 0,
             error_kw={"elinewidth": 1.0, "ecolor": "0.15"},
         )
-        top = v + (err or 0.0) if v >= 0 else v - (err or 0.0)
+        top = v + (above or 0.0) if v >= 0 else v - (below or 0.0)
         ax.annotate(
             fmt.format(v),
             (x, top),
@@ -98,6 +103,14 @@ def bars(
             ha="center",
             fontsize=8,
         )
+
+
+def interval(value: float | None, low: float | None, high: float | None,
+             scale: float = 100.0) -> tuple[float, float] | None:
+    """(below, above) error-bar lengths of an interval around value, scaled (default to %)."""
+    if value is None or low is None or high is None:
+        return None
+    return (max(0.0, scale * (value - low)), max(0.0, scale * (high - value)))
 
 
 def note(fig: Figure, text: str) -> None:
