@@ -64,6 +64,26 @@ def cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from moodcross.sweep import run_sweep
+
+    out = run_sweep(args.file, args.out, workers=args.workers or 0,
+                    backend=args.backend or "process", ray_address=args.ray_address,
+                    quiet=args.quiet)
+    print(f"comparison written to {out / 'comparison.md'}")
+    return 0
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from moodcross.analysis.compare import write_comparison
+
+    out = write_comparison([Path(d) for d in args.run_dirs], Path(args.out))
+    print(f"comparison written to {out / 'comparison.md'}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="moodcross",
@@ -93,6 +113,21 @@ def build_parser() -> argparse.ArgumentParser:
     report = sub.add_parser("report", help="figures, statistics and claims of a run")
     report.add_argument("run_dir", help="a run directory written by `moodcross run`")
     report.set_defaults(func=cmd_report)
+
+    sweep = sub.add_parser("sweep", help="run every combination of a sweep file, then compare")
+    sweep.add_argument("file", help="sweep file (TOML): a base config and axes (docs/sweep.md)")
+    sweep.add_argument("--out", required=True, help="directory of the runs and comparison/")
+    sweep.add_argument("--workers", type=int, help="worker processes (default: number of cores)")
+    sweep.add_argument("--backend", choices=("process", "ray"), help="where participants run")
+    sweep.add_argument("--ray-address", help="an existing Ray cluster (with --backend ray)")
+    sweep.add_argument("--quiet", action="store_true", help="no progress bar")
+    sweep.set_defaults(func=cmd_sweep)
+
+    compare = sub.add_parser("compare", help="compare finished run directories")
+    compare.add_argument("run_dirs", nargs="+", metavar="RUN_DIR", help="run directories")
+    compare.add_argument("--out", default="comparison",
+                         help="output directory (default: ./comparison)")
+    compare.set_defaults(func=cmd_compare)
 
     check = sub.add_parser("check-net", help="validate a network and show its crossing")
     check.add_argument("spec", nargs="?", default=None,

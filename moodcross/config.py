@@ -264,6 +264,12 @@ def parse_config(text: str, *, source: str = "config.toml",
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{source}: invalid TOML: {exc}") from None
+    return config_from_data(data, source=source, base_dir=base_dir)
+
+
+def config_from_data(data: dict[str, Any], *, source: str = "config.toml",
+                     base_dir: Path | None = None) -> StudyConfig:
+    """A StudyConfig from parsed TOML (nested tables as dicts); see `parse_config`."""
     try:
         kwargs = _table(data, StudyConfig, "")
         for name, cls in StudyConfig.SECTIONS.items():

@@ -289,8 +289,12 @@ def _run_ray(config: StudyConfig, pending: Sequence[int], run_dir: Path, setting
     return failures
 
 
-def run_study(config: StudyConfig, settings: RunSettings) -> Path:
-    """Run (or resume) the study; return the run directory with its final tables."""
+def run_study(config: StudyConfig, settings: RunSettings,
+              progress: Callable[[int], None] | None = None) -> Path:
+    """Run (or resume) the study; return the run directory with its final tables.
+
+    `progress`, if given, replaces the run's own progress bar (a sweep's one bar over all its
+    runs): it is called once with the trials already on disk, then with each finished one."""
     study_network(config)  # a bad network fails here, in one line, before any worker starts
     _validate_driver(config)
     run_dir = prepare_run_dir(config, settings)
@@ -305,8 +309,9 @@ def run_study(config: StudyConfig, settings: RunSettings) -> Path:
                     workers=settings.worker_count())
     finished_before = sum(_counts(run_dir, p)[0] for p in pending)  # kept on resume
     total = config.participants * per_participant
-    bar = _progress(total, total - len(pending) * per_participant + finished_before,
-                    settings.quiet)
+    on_disk = total - len(pending) * per_participant + finished_before
+    bar = _progress(total, on_disk, settings.quiet) if progress is None \
+        else _Hook(progress, on_disk)
     try:
         if settings.backend == "ray":
             failures = _run_ray(config, pending, run_dir, settings, bar.update)
@@ -349,6 +354,15 @@ def _stamp(t: float) -> str:
 class _NoBar:
     def update(self, n: int = 1) -> None:
         pass
+
+    def close(self) -> None:
+        pass
+
+
+class _Hook:
+    def __init__(self, advance: Callable[[int], None], initial: int) -> None:
+        self.update = advance
+        advance(initial)
 
     def close(self) -> None:
         pass

@@ -222,7 +222,8 @@ def test_ray_backend_gives_the_same_tables(tmp_path: Path) -> None:
 
 FIGURES = ("fig3_completion_by_phase.png", "fig4_completion_by_mood.png",
            "fig5_speed_difference.png", "fig6_action_frequencies.png",
-           "fig7_stopline_actions.png", "fig8_crash_rates.png", "learning_curve.png")
+           "fig7_stopline_actions.png", "fig8_crash_rates.png", "fig9_early_actions.png",
+           "learning_curve.png", "participant_gains.png")
 
 
 def test_run_ends_with_the_report_of_its_real_records(tmp_path: Path) -> None:
@@ -245,12 +246,14 @@ def test_run_ends_with_the_report_of_its_real_records(tmp_path: Path) -> None:
     assert set(STATS_KEYS) <= set(stats)
     assert stats["run"]["participants"] == 2 if "participants" in stats["run"] else True
     claims = stats["claims"]
-    assert len(claims) == 6
-    assert all(c["verdict"] in {"reproduced", "not reproduced", "not testable here"}
+    assert len(claims) == 7
+    verdicts = {"reproduced", "not reproduced", "not testable here"}
+    assert all(c["verdict"] in verdicts and c["verdict_participant"] in verdicts
                for c in claims)
     markdown = (report / "report.md").read_text()
     assert markdown.count("**reproduced**") + markdown.count("**not reproduced**") \
-        + markdown.count("**not testable here**") >= 6
+        + markdown.count("**not testable here**") >= 14  # both verdict columns
+    assert "verdict, participant level" in markdown and "participant_gains.png" in markdown
     # the report can be redone from the run directory alone
     (report / "stats.json").unlink()
     moodcross("report", str(out))

@@ -78,8 +78,11 @@ def write_report(run_dir: Path) -> Path:
     Raises `ReportError` naming the file and column if a record table is missing or malformed.
     """
     run = load_run(Path(run_dir))
-    stats = build_stats(run)
-    out = run.run_dir / "report"
+    return write_report_files(build_stats(run), run.run_dir / "report")
+
+
+def write_report_files(stats: dict[str, Any], out: Path) -> Path:
+    """Figures, stats.json and report.md of already computed statistics into `out`."""
     out.mkdir(parents=True, exist_ok=True)
     write_figures(stats, out)
     (out / "stats.json").write_text(

@@ -30,6 +30,9 @@ class SynthEffects:
     crash_explore: float = 0.06
     crash_unaware: float = 0.03
     crash_aware: float = 0.03
+    #: if set, only this participant has the gains (everyone else none): an effect carried by
+    #: one participant, which pooled tests over trials mistake for a general one
+    only_participant: int | None = None
 
     @classmethod
     def none(cls) -> SynthEffects:
@@ -86,7 +89,8 @@ def _trial(
     elif phase == "unaware":
         mean, crash_p = base, fx.crash_unaware
     else:
-        mean = base - (fx.gain_sad_s if mood == "sad" else fx.gain_happy_s)
+        gains = fx.only_participant is None or fx.only_participant == p
+        mean = base - (fx.gain_sad_s if mood == "sad" else fx.gain_happy_s) * gains
         crash_p = fx.crash_aware
     crashed = rng.random() < crash_p
     timed_out = (not crashed) and rng.random() < 0.004

@@ -1,0 +1,208 @@
+"""`moodcross compare RUN_DIR...` (and the end of `moodcross sweep`): one table of many runs.
+
+For each run directory: its statistics (`report.build_stats`, from the records alone) reduced to
+one row: the configuration keys that differ between the runs (the axes), both verdicts of
+every claim and the key figures. Written to OUT/: `comparison.csv`, `comparison.md` and one
+figure per axis of the core effect, the participant-level gain with its 95% CI.
+"""
+
+from __future__ import annotations
+
+import csv
+import tomllib
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from matplotlib.figure import Figure
+
+from moodcross.analysis.claims import format_num, format_p
+from moodcross.analysis.load import ReportError, load_run
+from moodcross.analysis.report import build_stats, write_report_files
+from moodcross.analysis.style import COLORS, DPI, new_figure
+
+#: Key figures after the axes and before the verdicts, in this order (docs/sweep.md).
+FIGURE_COLUMNS = (
+    "participants", "unaware_time_s", "aware_time_s", "gain_happy_s", "gain_sad_s",
+    "gain_participant_s", "gain_ci_low_s", "gain_ci_high_s", "gain_paired_p",
+    "interaction_s", "interaction_p", "interaction_lmm_s", "interaction_lmm_p",
+    "crash_unaware", "crash_aware", "brake_start_unaware", "brake_start_aware",
+)
+VERDICT_SHORT = {"reproduced": "yes", "not reproduced": "no", "not testable here": "n/t"}
+
+
+def _flat(table: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in table.items():
+        if isinstance(value, dict):
+            out |= _flat(value, f"{prefix}{key}.")
+        else:
+            out[prefix + key] = value
+    return out
+
+
+def _config(run_dir: Path) -> dict[str, Any]:
+    try:
+        with (run_dir / "config.toml").open("rb") as fh:
+            return _flat(tomllib.load(fh))
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise ReportError(f"{run_dir}: cannot read config.toml ({exc})") from None
+
+
+def axes_of(configs: list[dict[str, Any]]) -> list[str]:
+    """Config keys whose value differs between the runs, in first-seen order."""
+    keys: list[str] = []
+    for c in configs:
+        keys += [k for k in c if k not in keys]
+    return [k for k in keys if len({repr(c.get(k)) for c in configs}) > 1]
+
+
+def _value(x: Any) -> str:
+    return "" if x is None else (str(x).lower() if isinstance(x, bool) else str(x))
+
+
+def row_of(name: str, config: dict[str, Any], axes: list[str], s: dict[str, Any]) -> dict:
+    """One run's row: axes, key figures, then claim verdicts (pooled and participant level)."""
+    by_phase = s["completion_time"]["by_phase"]
+    gain = s["participant_level"]["completion"]["difference"]
+    lmm = s["participant_level"]["completion"]["interaction"]
+    crashes = s["crashes"]["by_phase"]
+    start = s["early_actions"]["start"]["pooled_shares"]
+    row: dict[str, Any] = {"run": name} | {a: config.get(a) for a in axes}
+    row |= {
+        "participants": s["run"]["participants"],
+        "unaware_time_s": by_phase["unaware"]["mean"],
+        "aware_time_s": by_phase["aware"]["mean"],
+        "gain_happy_s": s["mood_tests"]["happy"]["gain"],
+        "gain_sad_s": s["mood_tests"]["sad"]["gain"],
+        "gain_participant_s": gain["summary"]["mean"],
+        "gain_ci_low_s": gain["summary"]["ci_low"],
+        "gain_ci_high_s": gain["summary"]["ci_high"],
+        "gain_paired_p": gain["paired_t"]["p_value"],
+        "interaction_s": s["mood_tests"]["interaction"]["estimate"],
+        "interaction_p": s["mood_tests"]["interaction"]["p_value"],
+        "interaction_lmm_s": lmm["estimate"],
+        "interaction_lmm_p": lmm["p_value"],
+        "crash_unaware": crashes["unaware"]["rate"],
+        "crash_aware": crashes["aware"]["rate"],
+        "brake_start_unaware": start["unaware"]["BRAKE"],
+        "brake_start_aware": start["aware"]["BRAKE"],
+    }
+    for c in s["claims"]:
+        row[f"claim{c['id']}_pooled"] = c["verdict"]
+        row[f"claim{c['id']}_participant"] = c["verdict_participant"]
+    return row
+
+
+def _names(run_dirs: list[Path]) -> list[str]:
+    names = [d.name for d in run_dirs]
+    return names if len(set(names)) == len(names) else [str(d) for d in run_dirs]
+
+
+def compare_rows(run_dirs: list[Path], reports_for: Sequence[Path] = ()) -> tuple[list[str], list]:
+    """(axes, rows) of the runs; the runs in `reports_for` also get their full report."""
+    if not run_dirs:
+        raise ReportError("no run directories to compare")
+    configs = [_config(Path(d)) for d in run_dirs]
+    axes = axes_of(configs)
+    wanted = {Path(r).resolve() for r in reports_for}
+    rows = []
+    for name, d, config in zip(_names(run_dirs), run_dirs, configs, strict=True):
+        stats = build_stats(load_run(Path(d)))
+        if Path(d).resolve() in wanted:
+            write_report_files(stats, Path(d) / "report")
+        rows.append(row_of(name, config, axes, stats))
+    return axes, rows
+
+
+def _cell(key: str, x: Any) -> str:
+    if x is None:
+        return "n/a"
+    if key.endswith("_p"):
+        return format_p(x)
+    if key.startswith(("crash_", "brake_")):
+        return f"{100 * x:.1f}%"
+    if isinstance(x, float):
+        return format_num(x, "+.2f" if "gain" in key or "interaction" in key else ".2f")
+    return VERDICT_SHORT.get(str(x), _value(x))
+
+
+def markdown(axes: list[str], rows: list[dict[str, Any]]) -> str:
+    figures = [c for c in FIGURE_COLUMNS if c != "gain_ci_low_s" and c != "gain_ci_high_s"]
+    header = ["run", *axes, *figures, "claims 1-7, pooled", "claims 1-7, participant level"]
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join(" --- " for _ in header) + "|"]
+    for r in rows:
+        claims = sorted(k for k in r if k.startswith("claim"))
+        pooled = " ".join(VERDICT_SHORT[r[k]] for k in claims if k.endswith("_pooled"))
+        part = " ".join(VERDICT_SHORT[r[k]] for k in claims if k.endswith("_participant"))
+        gain = (f"{_cell('gain', r['gain_participant_s'])} [{_cell('gain', r['gain_ci_low_s'])}"
+                f", {_cell('gain', r['gain_ci_high_s'])}]")
+        cells = [r["run"], *(_value(r[a]) for a in axes)]
+        cells += [gain if c == "gain_participant_s" else _cell(c, r[c]) for c in figures]
+        lines.append("| " + " | ".join([*cells, pooled, part]) + " |")
+    return (
+        "# moodcross comparison\n\n"
+        f"{len(rows)} runs; axes (config keys that differ): {', '.join(axes) or 'none'}.\n\n"
+        + "\n".join(lines)
+        + "\n\nTimes in s, means of completed trials; gain = unaware - aware; "
+        "`gain_participant_s` is the mean per-participant gain [95% CI]; `interaction` = "
+        "gain[sad] - gain[happy] (pooled OLS, and mixed model `_lmm`); crash rates over all "
+        "trials of the phase; BRAKE share at decision point 1. Verdicts per claim 1-7 (see "
+        "each run's report.md): yes = reproduced, no = not reproduced, n/t = not testable "
+        "here. All columns, unrounded: comparison.csv.\n"
+    )
+
+
+def gain_figure(axis: str, axes: list[str], rows: list[dict[str, Any]]) -> Figure:
+    """The participant-level gain (mean, 95% CI) of every run against one axis; runs that
+    differ in the other axes are drawn side by side and named in the legend."""
+    fig, (ax,) = new_figure(7.4, 4.6)
+    levels = list(dict.fromkeys(_value(r[axis]) for r in rows))
+    others = [a for a in axes if a != axis]
+    groups = list(dict.fromkeys(", ".join(f"{a}={_value(r[a])}" for a in others) for r in rows))
+    width = 0.6 / max(1, len(groups))
+    palette = [COLORS["aware"], COLORS["unaware"], COLORS["sad"], COLORS["happy"], "#6d597a"]
+    for g, group in enumerate(groups):
+        xs, ys, lo, hi = [], [], [], []
+        for r in rows:
+            if ", ".join(f"{a}={_value(r[a])}" for a in others) != group:
+                continue
+            mean = r["gain_participant_s"]
+            if mean is None:
+                continue
+            xs.append(levels.index(_value(r[axis])) + (g - (len(groups) - 1) / 2) * width)
+            ys.append(mean)
+            lo.append(mean - (r["gain_ci_low_s"] if r["gain_ci_low_s"] is not None else mean))
+            hi.append((r["gain_ci_high_s"] if r["gain_ci_high_s"] is not None else mean) - mean)
+        ax.errorbar(xs, ys, yerr=[lo, hi], fmt="o", capsize=4, ms=6,
+                    color=palette[g % len(palette)], label=group or None)
+    ax.axhline(0, color="0.3", lw=0.8)
+    ax.set_xticks(range(len(levels)), levels)
+    ax.set_xlabel(axis)
+    ax.set_ylabel("gain = unaware - aware (s), per participant")
+    ax.set_title(f"Gain of the music-aware model by {axis}\n(mean of per-participant gains, "
+                 "95% CI)", fontsize=10)
+    if any(groups):
+        ax.legend(fontsize=7, loc="best")
+    return fig
+
+
+def write_comparison(run_dirs: Sequence[Path], out: Path, reports_for: Sequence[Path] = ()
+                     ) -> Path:
+    """Compare the runs into `out` (comparison.csv, comparison.md, gain_by_<axis>.png)."""
+    axes, rows = compare_rows(list(run_dirs), list(reports_for))
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    columns = list(rows[0])
+    with (out / "comparison.csv").open("w", newline="", encoding="utf-8") as fh:
+        writer = csv.DictWriter(fh, fieldnames=columns, lineterminator="\n")
+        writer.writeheader()
+        writer.writerows({k: _value(v) for k, v in r.items()} for r in rows)
+    (out / "comparison.md").write_text(markdown(axes, rows), encoding="utf-8")
+    for old in out.glob("gain_by_*.png"):  # a figure of an axis no longer compared goes
+        old.unlink()
+    for axis in axes or ["run"]:
+        safe = axis.replace(".", "_")
+        gain_figure(axis, [a for a in axes if a != axis] if axes else [], rows).savefig(
+            out / f"gain_by_{safe}.png", dpi=DPI)
+    return out

@@ -1,0 +1,221 @@
+"""`moodcross sweep FILE --out DIR`: every combination of a sweep file's axes as an ordinary
+run directory under DIR, then one comparison of all of them in DIR/comparison/.
+
+A sweep file (TOML) names a base configuration and the axes to vary (docs/sweep.md):
+
+    base = "study.toml"              # optional, relative to the sweep file; else the defaults
+    [axes]
+    seed = [0, 1, 2]                 # or a range: { from = 0, to = 4 } (both ends included)
+    driver = ["mood", "mood-blind"]  # short for "driver.name"; network = "network.spec"
+    "agent.target" = ["mc", "td"]    # any config key, dotted; "driver.params.<name>" too
+
+Each combination is run by `runner.run_study` exactly as `moodcross run` would run it (same
+config.toml, same records), into DIR/<axis>-<value>__<axis>-<value>...; a finished run is
+skipped, an interrupted one resumed. Runs go one after another, each over the worker pool (or
+Ray), with one progress bar over all runs' trials.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+import re
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from moodcross.config import (
+    RunSettings,
+    StudyConfig,
+    config_from_data,
+    diff_configs,
+    load_config,
+    parse_config,
+    to_toml,
+)
+from moodcross.errors import MoodcrossError
+
+ALIASES = {"seeds": "seed", "driver": "driver.name", "drivers": "driver.name",
+           "network": "network.spec", "networks": "network.spec"}
+LABELS = {"driver.name": "driver", "network.spec": "network"}
+FILE_KEYS = ("base", "axes")
+MAX_RUNS = 10_000  # a typo such as to = 1e6 should fail at once, not after a day
+
+
+class SweepError(MoodcrossError):
+    """A sweep file is missing or malformed; the message names the file and the key."""
+
+
+@dataclass(frozen=True)
+class Combination:
+    name: str  # the run directory's name under --out
+    values: tuple[tuple[str, Any], ...]  # (dotted config key, value) per axis
+    config: StudyConfig
+
+
+def _range(source: str, key: str, spec: dict[str, Any]) -> list[Any]:
+    unknown = sorted(set(spec) - {"from", "to", "step"})
+    if unknown or "from" not in spec or "to" not in spec:
+        raise SweepError(f"{source}: axis {key!r}: a range is {{ from = A, to = B, step = S }} "
+                         f"(step optional, default 1)" + (f"; unknown {unknown[0]!r}"
+                                                         if unknown else ""))
+    start, stop, step = spec["from"], spec["to"], spec.get("step", 1)
+    numbers = (start, stop, step)
+    if any(isinstance(v, bool) or not isinstance(v, int | float) for v in numbers):
+        raise SweepError(f"{source}: axis {key!r}: from, to and step must be numbers")
+    if step <= 0 or stop < start:
+        raise SweepError(f"{source}: axis {key!r}: need step > 0 and to >= from "
+                         f"(got from={start}, to={stop}, step={step})")
+    count = math.floor((stop - start) / step + 1e-9) + 1
+    if count > MAX_RUNS:
+        raise SweepError(f"{source}: axis {key!r} has {count} values (more than {MAX_RUNS})")
+    if all(isinstance(v, int) for v in numbers):
+        return list(range(start, stop + 1, step))
+    # floats: computed from the index (no accumulated error), rounded to 12 significant digits
+    return [float(f"{start + i * step:.12g}") for i in range(count)]
+
+
+def _axes(source: str, table: Any) -> list[tuple[str, list[Any]]]:
+    if not isinstance(table, dict) or not table:
+        raise SweepError(f"{source}: needs an [axes] table with at least one axis")
+    axes: list[tuple[str, list[Any]]] = []
+    for raw_key, spec in table.items():
+        key = ALIASES.get(raw_key) or str(raw_key)
+        values = _range(source, key, spec) if isinstance(spec, dict) else spec
+        if not isinstance(values, list) or not values:
+            raise SweepError(f"{source}: axis {raw_key!r} must be a non-empty list or a range "
+                             f"{{ from = A, to = B }} (got {spec!r})")
+        if len(set(map(repr, values))) != len(values):
+            raise SweepError(f"{source}: axis {raw_key!r} repeats a value")
+        if key in (k for k, _ in axes):
+            raise SweepError(f"{source}: axis {key!r} is given twice")
+        axes.append((key, values))
+    return axes
+
+
+def _label(value: Any) -> str:
+    text = str(value).lower() if isinstance(value, bool) else str(value)
+    if "/" in text or text.endswith((".toml", ".xml")):  # a network file: its name
+        text = Path(text).name.removesuffix(".toml").removesuffix(".net.xml")
+    return re.sub(r"[^A-Za-z0-9.+-]+", "_", text)
+
+
+def _set(data: dict[str, Any], key: str, value: Any) -> None:
+    *tables, last = key.split(".")
+    node = data
+    for table in tables:
+        node = node.setdefault(table, {})
+        if not isinstance(node, dict):
+            raise SweepError(f"axis {key!r}: {table!r} is not a table of the configuration")
+    node[last] = value
+
+
+def load_sweep(path: Path | str) -> list[Combination]:
+    """Every combination of a sweep file's axes, in file order (the last axis varies fastest)."""
+    path = Path(path)
+    source = str(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise SweepError(f"{source}: no such sweep file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SweepError(f"{source}: cannot read sweep file: {exc}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise SweepError(f"{source}: invalid TOML: {exc}") from None
+    unknown = [k for k in data if k not in FILE_KEYS]
+    if unknown:
+        raise SweepError(f"{source}: unknown key {unknown[0]!r}; valid keys: "
+                         f"{', '.join(FILE_KEYS)}")
+    base_file = data.get("base")
+    if base_file is not None and not isinstance(base_file, str):
+        raise SweepError(f"{source}: 'base' must be a path to a config file (got {base_file!r})")
+    base = load_config(path.parent / base_file) if base_file else StudyConfig()
+    axes = _axes(source, data.get("axes"))
+    total = math.prod(len(v) for _, v in axes)
+    if total > MAX_RUNS:
+        raise SweepError(f"{source}: {total} combinations (more than {MAX_RUNS})")
+    out, names = [], set()
+    for values in itertools.product(*(v for _, v in axes)):
+        pairs = tuple(zip((k for k, _ in axes), values, strict=True))
+        settings = tomllib.loads(to_toml(base))
+        for key, value in pairs:
+            _set(settings, key, value)
+        where = ", ".join(f"{k} = {v!r}" for k, v in pairs)
+        config = config_from_data(settings, source=f"{source} ({where})", base_dir=path.parent)
+        name = "__".join(f"{LABELS.get(k, k)}-{_label(v)}" for k, v in pairs)
+        if name in names:
+            raise SweepError(f"{source}: two combinations share the run directory name {name!r}")
+        names.add(name)
+        out.append(Combination(name, pairs, config))
+    return out
+
+
+def _finished(run_dir: Path, config: StudyConfig) -> bool:
+    """A finished run of exactly this config (a different one is an error, never replaced)."""
+    recorded = run_dir / "config.toml"
+    if not recorded.is_file():
+        return False
+    before = parse_config(recorded.read_text(encoding="utf-8"), source=str(recorded))
+    differences = diff_configs(before, config)
+    if differences:
+        raise SweepError(f"{run_dir}: holds a run of a different configuration: "
+                         + "; ".join(differences))
+    try:
+        manifest = json.loads((run_dir / "manifest.json").read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError):
+        return False
+    return manifest.get("status") == "finished" and (run_dir / "trials.csv").is_file()
+
+
+def run_sweep(path: Path | str, out: Path, *, workers: int = 0, backend: str = "process",
+              ray_address: str | None = None, quiet: bool = False) -> Path:
+    """Run (or finish) every combination of the sweep file into `out`; write the comparison.
+
+    Returns `out / "comparison"`."""
+    from moodcross.analysis.compare import write_comparison
+    from moodcross.runner import run_study
+
+    combos = load_sweep(path)
+    out = Path(out)
+    RunSettings(workers=workers, backend=backend, ray_address=ray_address)  # fail before running
+    total = sum(c.config.participants * c.config.blocks * c.config.trials_per_block
+                for c in combos)
+    bar = _bar(total, quiet)
+    fresh: list[Path] = []
+    try:
+        for combo in combos:
+            run_dir = out / combo.name
+            if _finished(run_dir, combo.config):
+                bar.update(combo.config.participants * combo.config.blocks
+                           * combo.config.trials_per_block)
+                continue
+            resume = run_dir.is_dir() and any(run_dir.iterdir())
+            settings = RunSettings(workers=workers, backend=backend, ray_address=ray_address,
+                                   out=run_dir, resume=resume, quiet=True)
+            run_study(combo.config, settings, progress=bar.update)
+            fresh.append(run_dir)
+    finally:
+        bar.close()
+    runs = [out / c.name for c in combos]
+    # a run finished here gets its own report, as `moodcross run` would write it
+    return write_comparison(runs, out / "comparison", reports_for=fresh + [
+        r for r in runs if not (r / "report" / "stats.json").is_file()])
+
+
+class _Quiet:
+    def update(self, n: int = 1) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+def _bar(total: int, quiet: bool) -> Any:
+    if quiet:
+        return _Quiet()
+    from tqdm import tqdm
+
+    return tqdm(total=total, unit="trial", desc="sweep trials", dynamic_ncols=True,
+                smoothing=0.1)

@@ -1,0 +1,159 @@
+"""`moodcross sweep` and `moodcross compare` on real SUMO: 2 seeds x 2 drivers of a small study,
+each run equal to the same run made alone, reruns skip, one comparison row per run; and the
+sweep file's format and its errors."""
+
+from __future__ import annotations
+
+import csv
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from moodcross.cli import main
+from moodcross.sweep import SweepError, load_sweep
+
+# 2 blocks x 2 trials: one exploration block, one exploitation trial per model
+SMALL = "participants = 2\nblocks = 2\ntrials_per_block = 2\nexplore_blocks = 1\n"
+SWEEP = 'base = "small.toml"\n[axes]\nseed = [0, 1]\ndriver = ["mood", "mood-blind"]\n'
+RUNS = ("seed-0__driver-mood", "seed-0__driver-mood-blind", "seed-1__driver-mood",
+        "seed-1__driver-mood-blind")
+
+
+def moodcross(*args: str, check: bool = True) -> subprocess.CompletedProcess:
+    proc = subprocess.run([sys.executable, "-m", "moodcross.cli", *args], capture_output=True,
+                          text=True)
+    if check and proc.returncode != 0:
+        raise AssertionError(f"moodcross {' '.join(args)} failed:\n{proc.stderr}")
+    return proc
+
+
+def write(path: Path, text: str) -> Path:
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+@pytest.fixture(scope="module")
+def swept(tmp_path_factory) -> tuple[Path, Path]:
+    root = tmp_path_factory.mktemp("sweep")
+    write(root / "small.toml", SMALL)
+    sweep = write(root / "sweep.toml", SWEEP)
+    moodcross("sweep", str(sweep), "--out", str(root / "out"), "--workers", "2", "--quiet")
+    return root, root / "out"
+
+
+def _files(run_dir: Path) -> dict[str, bytes]:
+    return {n: (run_dir / n).read_bytes() for n in ("config.toml", "trials.csv",
+                                                    "decisions.csv")}
+
+
+def test_every_combination_is_an_ordinary_run_directory(swept):
+    _, out = swept
+    assert sorted(p.name for p in out.iterdir()) == sorted([*RUNS, "comparison"])
+    for name in RUNS:
+        assert (out / name / "report" / "stats.json").is_file(), name
+        assert (out / name / "checkpoints").is_dir(), name
+
+
+@pytest.mark.parametrize(("seed", "driver"), [("0", "mood"), ("1", "mood-blind")])
+def test_each_run_equals_the_same_run_made_alone(swept, seed, driver):
+    root, out = swept
+    alone = root / f"alone-{seed}-{driver}"
+    moodcross("run", "--config", str(root / "small.toml"), "--seed", seed, "--driver", driver,
+              "--out", str(alone), "--workers", "2", "--quiet", "--no-report")
+    assert _files(out / f"seed-{seed}__driver-{driver}") == _files(alone)
+
+
+def test_a_rerun_skips_finished_runs_and_gives_the_same_comparison(swept):
+    root, out = swept
+    manifests = {n: (out / n / "manifest.json").read_bytes() for n in RUNS}
+    before = (out / "comparison" / "comparison.csv").read_bytes()
+    # in this process: a rerun of finished runs starts no worker and no simulation
+    assert main(["sweep", str(root / "sweep.toml"), "--out", str(out), "--quiet"]) == 0
+    assert {n: (out / n / "manifest.json").read_bytes() for n in RUNS} == manifests
+    assert (out / "comparison" / "comparison.csv").read_bytes() == before
+
+
+def test_comparison_has_one_row_per_run_with_both_verdicts(swept):
+    _, out = swept
+    with (out / "comparison" / "comparison.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert [r["run"] for r in rows] == list(RUNS)
+    assert [(r["seed"], r["driver.name"]) for r in rows] == [
+        ("0", "mood"), ("0", "mood-blind"), ("1", "mood"), ("1", "mood-blind")]
+    verdicts = {"reproduced", "not reproduced", "not testable here"}
+    for r in rows:
+        for i in range(1, 8):
+            assert r[f"claim{i}_pooled"] in verdicts and r[f"claim{i}_participant"] in verdicts
+    figures = {p.name for p in (out / "comparison").glob("*.png")}
+    assert figures == {"gain_by_seed.png", "gain_by_driver_name.png"}
+    assert "| seed-0__driver-mood |" in (out / "comparison" / "comparison.md").read_text()
+
+
+def test_compare_on_the_same_directories_gives_the_same_table(swept):
+    root, out = swept
+    again = root / "compared"
+    assert main(["compare", *(str(out / n) for n in RUNS), "--out", str(again)]) == 0
+    for name in ("comparison.csv", "comparison.md"):
+        assert (again / name).read_bytes() == (out / "comparison" / name).read_bytes()
+
+
+def test_sweep_with_a_changed_base_refuses_to_mix_configurations(swept, tmp_path, capsys):
+    root, out = swept
+    write(tmp_path / "small.toml", SMALL.replace("trials_per_block = 2", "trials_per_block = 4"))
+    sweep = write(tmp_path / "sweep.toml", SWEEP)
+    assert main(["sweep", str(sweep), "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "different configuration" in err and "trials_per_block" in err
+
+
+# -- the sweep file ------------------------------------------------------------------------
+
+
+def test_ranges_aliases_and_dotted_keys(tmp_path):
+    write(tmp_path / "small.toml", SMALL)
+    sweep = write(tmp_path / "s.toml", 'base = "small.toml"\n[axes]\nseeds = { from = 3, to = 7,'
+                  ' step = 2 }\n"agent.learning_rate" = { from = 0.1, to = 0.3, step = 0.1 }\n'
+                  '"driver.params.x" = [1]\n')
+    combos = load_sweep(sweep)
+    assert [c.config.seed for c in combos] == [3, 3, 3, 5, 5, 5, 7, 7, 7]
+    assert [c.config.agent.learning_rate for c in combos[:3]] == [0.1, 0.2, 0.3]
+    assert all(dict(c.config.driver.params) == {"x": 1} for c in combos)
+    assert all(c.config.participants == 2 for c in combos)
+    assert combos[0].name == "seed-3__agent.learning_rate-0.1__driver.params.x-1"
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("[axes]\n", "needs an [axes] table"),
+        ("seeds = [1]\n[axes]\nseed = [1]\n", "unknown key 'seeds'"),
+        ("[axes]\nseed = []\n", "non-empty list"),
+        ("[axes]\nseed = [1, 1]\n", "repeats a value"),
+        ("[axes]\nseed = { from = 3, to = 1 }\n", "to >= from"),
+        ("[axes]\nseed = { from = 0, upto = 1 }\n", "unknown 'upto'"),
+        ("[axes]\nseed = [1]\nseeds = [2]\n", "given twice"),
+        ("[axes]\n\"agent.learnin_rate\" = [0.1]\n", "unknown key 'agent.learnin_rate'"),
+        ("[axes]\nparticipants = [0]\n", "'participants' must be >= 1"),
+        ('base = "missing.toml"\n[axes]\nseed = [1]\n', "no such configuration file"),
+    ],
+)
+def test_bad_sweep_files_name_the_problem(tmp_path, text, message):
+    sweep = write(tmp_path / "bad.toml", text)
+    with pytest.raises(Exception, match=message.replace("[", r"\[")) as info:
+        load_sweep(sweep)
+    assert isinstance(info.value, SweepError) or "config" in type(info.value).__name__.lower()
+
+
+def test_bad_sweep_file_is_one_line_and_exit_2(tmp_path):
+    sweep = write(tmp_path / "bad.toml", "[axes]\nseed = [1, 1]\n")
+    proc = moodcross("sweep", str(sweep), "--out", str(tmp_path / "o"), check=False)
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1
+    assert "repeats a value" in proc.stderr and not (tmp_path / "o").exists()
+
+
+def test_compare_of_a_missing_directory_is_one_line(tmp_path, capsys):
+    assert main(["compare", str(tmp_path / "nope"), "--out", str(tmp_path / "c")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "nope" in err
