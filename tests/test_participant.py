@@ -14,7 +14,7 @@ from moodcross.analysis import paired as paired_mod
 from moodcross.analysis.claims import format_p
 from moodcross.analysis.load import load_run
 from moodcross.analysis.paired import mean_ci, mixed_model, paired_t, wilcoxon
-from moodcross.analysis.participant import drift, participant_level, power
+from moodcross.analysis.participant import actions, drift, participant_level, power
 from moodcross.analysis.stats import wilson
 from moodcross.analysis.study import phase_tests
 from moodcross.analysis.synth import SynthEffects, write_synthetic_run
@@ -81,19 +81,19 @@ def test_effect_of_one_participant_fools_the_pooled_test_only(tmp_path):
 
 
 def test_identical_models_are_not_significant(tmp_path):
+    pl = _level(tmp_path / "run", participants=12, seed=5, effects=SynthEffects.none())
+    c = pl["completion"]
+    assert c["difference"]["paired_t"]["p_value"] > 0.05
+    assert c["mixed_model"]["p_value"] > 0.05 and c["interaction"]["p_value"] > 0.05
     # each null test is "significant" 5% of the time by construction (SLOW and FAST shares
     # nearly sum to 1, so their tests go together): at most one of three studies may show a
-    # significant action test, and the time tests of one study none
+    # significant action test
     significant = 0
     for seed in (5, 6, 7):
-        pl = _level(tmp_path / f"run{seed}", participants=12, seed=seed,
-                    effects=SynthEffects.none())
-        significant += any(pl["actions"]["all_points"][a]["paired_t"]["p_value"] < 0.05
-                           for a in ("SLOW", "FAST", "BRAKE"))
-        if seed == 5:
-            c = pl["completion"]
-            assert c["difference"]["paired_t"]["p_value"] > 0.05
-            assert c["mixed_model"]["p_value"] > 0.05 and c["interaction"]["p_value"] > 0.05
+        run = load_run(write_synthetic_run(tmp_path / f"a{seed}", participants=12, seed=seed,
+                                           effects=SynthEffects.none()))
+        tests = actions(run.decisions, run.trials)["all_points"]
+        significant += any(tests[a]["paired_t"]["p_value"] < 0.05 for a in tests)
     assert significant <= 1
 
 

@@ -266,7 +266,8 @@ def participant_gains(stats: dict[str, Any]) -> Figure:
                      "participants with a gain of exactly 0", fontsize=8.5)
         ax.set_xlabel("participants, sorted by gain")
     axes[0].set_ylabel("gain = unaware - aware mean time (s)")
-    axes[0].legend(fontsize=8, loc="upper left")
+    if axes[0].get_legend_handles_labels()[0]:  # no participant has both models: no mean
+        axes[0].legend(fontsize=8, loc="upper left")
     fig.suptitle("Per-participant gain of the music-aware model (completed trials)", fontsize=10)
     return fig
 

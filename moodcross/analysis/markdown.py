@@ -110,6 +110,11 @@ def _run(s: dict[str, Any]) -> str:
         ],
         ["decisions", str(r["n_decisions"])],
         [
+            "timed out (a car unfinished at the limit)",
+            f"{r['timed_out']} (AV unfinished {r['av_timed_out']}, human unfinished "
+            f"{r['human_timed_out']})",
+        ],
+        [
             "left out of completion times",
             f"{ex['crashed']} crashed, {ex['unfinished_not_crashed']} unfinished (timed out)",
         ],

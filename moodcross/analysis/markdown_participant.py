@@ -128,7 +128,7 @@ def drift_text(s: dict[str, Any]) -> str:
         trend = "changes significantly" if t["p_value"] < 0.05 else "shows no significant trend"
         parts.append(
             f"{LABELS[phase]} {trend}: {fn(summary['mean'], '+.3f')} s per 10 trials [95% CI "
-            f"{fn(summary['ci_low'], '+.3f')}, {fn(summary['ci_high'], '+.3f')}], paired t p = "
+            f"{fn(summary['ci_low'], '+.3f')}, {fn(summary['ci_high'], '+.3f')}], t-test p = "
             f"{fp(t['p_value'])} over {summary['n']} participants"
         )
     rows = [
@@ -139,7 +139,8 @@ def drift_text(s: dict[str, Any]) -> str:
     return (
         "Drift within each phase: per participant, the OLS slope of completion time on trial "
         "number over that phase's completed trials (s per 10 trials; < 0: getting faster), "
-        "tested against 0 over participants. " + "; ".join(parts) + ".\n\n"
+        "tested against 0 over participants (one-sample t, Wilcoxon). In this run: "
+        + "; ".join(parts) + ".\n\n"
         + table(["phase", "slope, mean [95% CI] (s / 10 trials)", "t p", "Wilcoxon p"], rows)
     )
 

@@ -21,6 +21,7 @@ __all__ = ["mean_ci", "mixed_model", "paired", "paired_t", "wilcoxon", "wilson"]
 CONFIDENCE = 0.95
 PAIRED_T = "paired t-test (one-sample t of the per-participant differences), {alt}"
 WILCOXON = "Wilcoxon signed-rank of the per-participant differences (zeros dropped), {alt}"
+# exact p without ties (n <= 50), else the tie-corrected normal approximation
 DZ = "Cohen's dz = mean / SD of the differences"
 RANK_R = "matched-pairs rank-biserial r = (W+ - W-) / (W+ + W-)"
 ALTERNATIVES = {"two-sided": "two-sided", "greater": "one-sided (H1: mean difference > 0)"}
@@ -70,9 +71,14 @@ def wilcoxon(diffs: Any, alternative: str = "two-sided") -> TestResult:
         return not_testable(name, RANK_R, "every participant's difference is 0", **detail)
     ranks = stats.rankdata(np.abs(nonzero))
     w_plus, w_minus = float(ranks[nonzero > 0].sum()), float(ranks[nonzero < 0].sum())
-    with warnings.catch_warnings():  # scipy warns that small samples with ties are approximate
+    # exact without ties (n <= 50); with ties the normal approximation (tie-corrected): scipy's
+    # default there is a permutation test that takes ~0.5 s per test at n ~ 12
+    ties = np.unique(np.abs(nonzero)).size < nonzero.size
+    method = "exact" if nonzero.size <= 50 and not ties else "approx"
+    with warnings.catch_warnings():  # scipy warns that small approximate samples are rough
         warnings.simplefilter("ignore")
-        res = stats.wilcoxon(nonzero, alternative=alternative)
+        res = stats.wilcoxon(nonzero, alternative=alternative, method=method)
+    detail["method"] = method
     detail |= {"w_plus": w_plus, "w_minus": w_minus}
     r = (w_plus - w_minus) / (w_plus + w_minus)
     return TestResult(name, _num(res.statistic), _num(res.pvalue), _num(r), RANK_R, detail=detail)

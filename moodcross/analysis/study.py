@@ -229,6 +229,8 @@ def run_summary(run: RunData) -> dict[str, Any]:
         "n_decisions": int(len(decisions)),
         "trials_by_phase": {p: int((trials["phase"] == p).sum()) for p in PHASES},
         "timed_out": int(trials["timed_out"].sum()),
+        "av_timed_out": int(trials["av_timed_out"].sum()),
+        "human_timed_out": int(trials["human_timed_out"].sum()),
         "decisions_model_differs_from_phase": int((expected["model"] != expected_model).sum()),
         # a place for one line about the junction control (signals, right-of-way rules the
         # run disabled) once the run directory records it; None: nothing recorded
