@@ -95,11 +95,22 @@ def _axes(source: str, table: Any) -> list[tuple[str, list[Any]]]:
     return axes
 
 
-def _label(value: Any) -> str:
-    text = str(value).lower() if isinstance(value, bool) else str(value)
-    if "/" in text or text.endswith((".toml", ".xml")):  # a network file: its name
-        text = Path(text).name.removesuffix(".toml").removesuffix(".net.xml")
-    return re.sub(r"[^A-Za-z0-9.+-]+", "_", text)
+def _safe(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9.+-]+", "_", text).strip("_") or "_"
+
+
+def _labels(values: list[Any]) -> list[str]:
+    """Directory-name labels of an axis's values: short (a network file by its name), the
+    whole value where short ones collide (`crossing` and `nets/crossing.toml`), else numbered."""
+    texts = [str(v).lower() if isinstance(v, bool) else str(v) for v in values]
+    short = [_safe(Path(t).name.removesuffix(".toml").removesuffix(".net.xml"))
+             if "/" in t or t.endswith((".toml", ".xml")) else _safe(t) for t in texts]
+    if len(set(short)) == len(short):
+        return short
+    full = [_safe(t) for t in texts]
+    if len(set(full)) == len(full):
+        return full
+    return [f"{i + 1}-{label}" for i, label in enumerate(short)]
 
 
 def _set(data: dict[str, Any], key: str, value: Any) -> None:
@@ -136,6 +147,7 @@ def load_sweep(path: Path | str) -> list[Combination]:
     total = math.prod(len(v) for _, v in axes)
     if total > MAX_RUNS:
         raise SweepError(f"{source}: {total} combinations (more than {MAX_RUNS})")
+    labels = {k: dict(zip(map(repr, v), _labels(v), strict=True)) for k, v in axes}
     out, names = [], set()
     for values in itertools.product(*(v for _, v in axes)):
         pairs = tuple(zip((k for k, _ in axes), values, strict=True))
@@ -144,7 +156,7 @@ def load_sweep(path: Path | str) -> list[Combination]:
             _set(settings, key, value)
         where = ", ".join(f"{k} = {v!r}" for k, v in pairs)
         config = config_from_data(settings, source=f"{source} ({where})", base_dir=path.parent)
-        name = "__".join(f"{LABELS.get(k, k)}-{_label(v)}" for k, v in pairs)
+        name = "__".join(f"{LABELS.get(k, k)}-{labels[k][repr(v)]}" for k, v in pairs)
         if name in names:
             raise SweepError(f"{source}: two combinations share the run directory name {name!r}")
         names.add(name)

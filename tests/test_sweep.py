@@ -124,6 +124,18 @@ def test_ranges_aliases_and_dotted_keys(tmp_path):
     assert combos[0].name == "seed-3__agent.learning_rate-0.1__driver.params.x-1"
 
 
+def test_run_names_stay_unique_when_short_labels_collide(tmp_path):
+    spec = tmp_path / "nets" / "crossing.toml"
+    sweep = write(tmp_path / "s.toml", f'[axes]\nnetwork = ["crossing", "{spec}"]\n'
+                  'participants = [2]\n')
+    combos = load_sweep(sweep)
+    assert combos[1].config.network.spec == str(spec)
+    names = [c.name for c in combos]
+    assert len(set(names)) == 2 and names[0] == "network-crossing__participants-2"
+    other = write(tmp_path / "o.toml", '[axes]\nnetwork = ["nets/a.toml", "b/crossing.toml"]\n')
+    assert [c.name for c in load_sweep(other)] == ["network-a", "network-crossing"]
+
+
 @pytest.mark.parametrize(
     ("text", "message"),
     [
@@ -157,3 +169,15 @@ def test_compare_of_a_missing_directory_is_one_line(tmp_path, capsys):
     assert main(["compare", str(tmp_path / "nope"), "--out", str(tmp_path / "c")]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "nope" in err
+
+
+def test_ray_backend_gives_the_same_runs(swept, tmp_path):
+    pytest.importorskip("ray")
+    root, out = swept
+    write(tmp_path / "small.toml", SMALL)
+    sweep = write(tmp_path / "s.toml", 'base = "small.toml"\n[axes]\nseed = [1]\n'
+                  'driver = ["mood-blind"]\n')
+    moodcross("sweep", str(sweep), "--out", str(tmp_path / "ray"), "--backend", "ray",
+              "--workers", "2", "--quiet")
+    name = "seed-1__driver-mood-blind"
+    assert _files(tmp_path / "ray" / name) == _files(out / name)
