@@ -168,10 +168,10 @@ def _action_figure(freq: dict[str, Any], title: str) -> Figure:
     fig.suptitle(title, fontsize=10)
     note(
         fig,
-        f"decisions: unaware n = {n['unaware']}, aware n = {n['aware']}; bars: 95% Wilson "
-        "intervals (decisions within a trial are not independent: read them as a lower bound "
-        "on the uncertainty); p: 2x2 chi-square (that action vs others, unaware vs aware) "
-        "within the music condition",
+        f"decisions: unaware n = {n['unaware']}, aware n = {n['aware']}; p: 2x2 chi-square "
+        "(that action vs others, unaware vs aware) within the music condition\nbars: 95% "
+        "Wilson intervals (decisions within a trial are not independent: read them as a lower "
+        "bound on the uncertainty)",
     )
     return fig
 

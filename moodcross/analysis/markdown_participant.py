@@ -25,7 +25,12 @@ def _paired_rows(label: str, block: dict[str, Any]) -> list[list[str]]:
 
 def _model(label: str, fit: dict[str, Any], unit: str) -> list[str]:
     row = test_row(f"{label} = {fn(fit['estimate'], '+.3f')} {unit}", fit)
-    warned = fit["detail"].get("warnings") or []
+    detail = fit["detail"]
+    between, within = detail.get("participant_variance"), detail.get("residual_variance")
+    if between is not None and within and between < 1e-6 * within:
+        row[1] += (" [the participant variance is estimated at 0: here the model equals the "
+                   "pooled OLS, no stricter than it]")
+    warned = detail.get("warnings") or []
     if warned:
         row[1] += f" (optimizer warnings: {'; '.join(warned)})"
     return row

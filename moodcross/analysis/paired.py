@@ -90,8 +90,8 @@ def paired(diffs: Any, alternative: str = "two-sided") -> dict[str, Any]:
             "wilcoxon": wilcoxon(diffs, alternative).to_dict()}
 
 
-LMM = ("linear mixed model {formula} + (1 | participant), REML, Wald z-test of {term}, "
-       "two-sided")
+LMM = ("linear mixed model {formula}, random intercept per participant, REML, Wald z-test "
+       "of {term}, two-sided")
 CLUSTERED = ("OLS {formula} with participant-clustered SE (fallback: the mixed model did not "
              "converge), z-test of {term}, two-sided")
 STD_COEF = "coefficient / residual SD"
