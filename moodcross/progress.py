@@ -5,12 +5,21 @@ from __future__ import annotations
 
 import sys
 import time
+from collections.abc import Callable
 from typing import TextIO
 
 
 class Progress:
+    """`advance`, if given, replaces the output (a sweep's one bar over all its runs): it is
+    called once with the trials already done, then with 1 for each finished trial."""
+
     def __init__(self, total_trials: int, done_trials: int, participants: int,
-                 done_participants: int, *, quiet: bool, stream: TextIO | None = None) -> None:
+                 done_participants: int, *, quiet: bool, stream: TextIO | None = None,
+                 advance: Callable[[int], None] | None = None) -> None:
+        self._advance = advance
+        if advance is not None:
+            advance(done_trials)
+            quiet = True
         self._stream = stream or sys.stderr
         self._quiet = quiet
         self._participants, self._done = participants, done_participants
@@ -26,6 +35,8 @@ class Progress:
 
     def trial(self) -> None:
         self._trials += 1
+        if self._advance is not None:
+            self._advance(1)
         if self._bar is not None:
             self._bar.update(1)
 

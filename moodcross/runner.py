@@ -23,6 +23,7 @@ import subprocess
 import sys
 import time
 from datetime import UTC, datetime
+from collections.abc import Callable
 from pathlib import Path
 
 from moodcross import rundir
@@ -131,9 +132,11 @@ def _check_size(config: StudyConfig, settings: RunSettings) -> None:
               file=sys.stderr)
 
 
-def run_study(config: StudyConfig, settings: RunSettings, *, report: bool = False) -> Path:
+def run_study(config: StudyConfig, settings: RunSettings, *, report: bool = False,
+              progress: Callable[[int], None] | None = None) -> Path:
     """Run (or resume) the study; return the run directory with its final tables (and its
-    report, if asked). Everything is checked before the run directory is touched."""
+    report, if asked). Everything is checked before the run directory is touched.
+    `progress`, if given, replaces the run's own progress output (see `Progress`)."""
     spec = study_network(config)  # a bad network fails here, in one line, before any worker
     for warning in spec.warnings:
         print(f"moodcross: warning: {spec.name}: {warning}", file=sys.stderr)
@@ -142,13 +145,14 @@ def run_study(config: StudyConfig, settings: RunSettings, *, report: bool = Fals
     _check_size(config, settings)
     out = settings.out if settings.out is not None else default_out(config)
     try:
-        return _execute(config, settings, out, inputs, report, spec)
+        return _execute(config, settings, out, inputs, report, spec, progress)
     finally:
         rundir.unlock(out)
 
 
 def _execute(config: StudyConfig, settings: RunSettings, out: Path,
-             inputs: dict[str, dict[str, str]], report: bool, spec: NetworkSpec) -> Path:
+             inputs: dict[str, dict[str, str]], report: bool, spec: NetworkSpec,
+             progress: Callable[[int], None] | None) -> Path:
     try:
         run_dir = rundir.prepare(out, config, resume=settings.resume, force=settings.force,
                                  config_file=settings.config_file)
@@ -177,7 +181,7 @@ def _execute(config: StudyConfig, settings: RunSettings, out: Path,
 
     with StopSignals() as stop:
         try:
-            _run_participants(config, settings, run_dir, stop)
+            _run_participants(config, settings, run_dir, stop, progress)
             merge_parts(run_dir, config.participants)
             if report:
                 _write_report(run_dir, end)
@@ -200,7 +204,7 @@ def _execute(config: StudyConfig, settings: RunSettings, out: Path,
 
 
 def _run_participants(config: StudyConfig, settings: RunSettings, run_dir: Path,
-                      stop: StopSignals) -> None:
+                      stop: StopSignals, advance: Callable[[int], None] | None) -> None:
     per_participant = config.blocks * config.trials_per_block
     pending = [p for p in range(config.participants)
                if not is_done(run_dir, p, per_participant)]
@@ -208,7 +212,8 @@ def _run_participants(config: StudyConfig, settings: RunSettings, run_dir: Path,
     progress = Progress(config.participants * per_participant,
                         (config.participants - len(pending)) * per_participant
                         + finished_before, config.participants,
-                        config.participants - len(pending), quiet=settings.quiet)
+                        config.participants - len(pending), quiet=settings.quiet,
+                        advance=advance)
     stop.raise_now = False  # from here the backends drain and end their workers
     try:
         if settings.backend == "ray":
@@ -237,7 +242,7 @@ def _run_participants(config: StudyConfig, settings: RunSettings, run_dir: Path,
 
 
 def _write_report(run_dir: Path, end) -> None:
-    from moodcross.report import write_report
+    from moodcross.analysis.report import write_report
 
     try:
         write_report(run_dir)
@@ -314,7 +319,7 @@ def run_from_cli(args) -> int:
     if not settings.quiet:
         import pandas as pd
 
-        from moodcross.analysis import summary_table
+        from moodcross.analysis.study import summary_table
 
         print(f"\nrun directory: {run_dir}")
         print(summary_table(pd.read_csv(run_dir / "trials.csv")))

@@ -236,12 +236,12 @@ def test_manifest_and_plain_progress_of_a_run_with_its_report(tmp_path: Path, mo
 
 
 def test_a_report_that_fails_leaves_report_failed(tmp_path: Path, monkeypatch) -> None:
-    import moodcross.report
+    import moodcross.analysis.report
 
     def unwritable(run_dir: Path) -> Path:
         raise PermissionError(13, "Permission denied", str(run_dir / "report"))
 
-    monkeypatch.setattr(moodcross.report, "write_report", unwritable)
+    monkeypatch.setattr(moodcross.analysis.report, "write_report", unwritable)
     monkeypatch.chdir(tmp_path)
     (tmp_path / "small.toml").write_text(SMALL)
     assert main(["run", "--config", "small.toml", "--out", "run", "--quiet",

@@ -1,6 +1,6 @@
 """The study's statistics (paper, section IV) from validated record tables.
 
-Pure functions: each takes the parsed tables of `moodcross.analysis_load` and returns plain
+Pure functions: each takes the parsed tables of `moodcross.analysis.load` and returns plain
 dicts (JSON-ready: floats, ints, strings, lists, None), so figures and report only format
 them. `analyse(run)` collects all of them under the top-level keys of `stats.json`.
 
@@ -21,10 +21,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from moodcross.analysis_actions import LEARNED, action_frequencies, early_brake, with_mood
-from moodcross.analysis_load import MOODS, PHASES, ReportError, RunData
-from moodcross.analysis_power import power_analysis, robustness
-from moodcross.analysis_stats import (
+from moodcross.analysis.actions import LEARNED, action_frequencies, early_brake, with_mood
+from moodcross.analysis.load import MOODS, PHASES, ReportError, RunData
+from moodcross.analysis.power import power_analysis, robustness
+from moodcross.analysis.stats import (
     chi_square,
     describe,
     fisher,
@@ -229,12 +229,19 @@ def run_summary(run: RunData) -> dict[str, Any]:
         "n_decisions": int(len(decisions)),
         "trials_by_phase": {p: int((trials["phase"] == p).sum()) for p in PHASES},
         "timed_out": int(trials["timed_out"].sum()),
+        "av_timed_out": int(trials["av_timed_out"].sum()),
+        "human_timed_out": int(trials["human_timed_out"].sum()),
         "decisions_model_differs_from_phase": int((expected["model"] != expected_model).sum()),
+        # a place for one line about the junction control (signals, right-of-way rules the
+        # run disabled) once the run directory records it; None: nothing recorded
+        "junction": None,
     }
 
 
 def analyse(run: RunData) -> dict[str, Any]:
     """All statistics of the report (everything in stats.json except `claims` and `figures`)."""
+    from moodcross.analysis.participant import participant_level  # it builds on this module
+
     trials, decisions = run.trials, run.decisions
     phases = phase_tests(trials)
     return {
@@ -245,11 +252,15 @@ def analyse(run: RunData) -> dict[str, Any]:
         "speed": speed(trials),
         "actions": action_frequencies(decisions, trials),
         "stopline_actions": action_frequencies(decisions, trials, point="stopline"),
+        "early_actions": {
+            p: action_frequencies(decisions, trials, point=p) for p in ("start", "mid")
+        },
         "early_brake": early_brake(decisions),
         "crashes": crashes(trials),
         "power": power_analysis(trials, phases["unaware_vs_aware"]["welch_t"]),
         "robustness": robustness(trials, run.seed),
         "learning_curve": learning_curve(trials),
+        "participant_level": participant_level(run),
     }
 
 
