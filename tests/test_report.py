@@ -169,9 +169,9 @@ def test_analysis_and_report_import_neither_torch_nor_libsumo(full_study):
     assert modules == ""
 
 
-def test_full_size_study_within_ten_seconds(full_study):
+def test_a_full_size_study_is_reported(full_study):
+    # its speed is measured by scripts/bench_report.py, not here
     run_dir, wall, _, inner = full_study
-    assert wall < 10.0, f"report took {wall:.1f} s (interpreter start and imports included)"
     stats = _strict_json(run_dir / "report" / "stats.json")
     assert stats["run"]["n_trials"] == 4224 and stats["run"]["n_decisions"] > 14_000
     assert stats["robustness"]["subsample_size"] == 16

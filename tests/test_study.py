@@ -254,6 +254,10 @@ def test_run_ends_with_the_report_of_its_real_records(tmp_path: Path) -> None:
     assert markdown.count("**reproduced**") + markdown.count("**not reproduced**") \
         + markdown.count("**not testable here**") >= 14  # both verdict columns
     assert "verdict, participant level" in markdown and "participant_gains.png" in markdown
+    # the run table says what the run switched off at the junction
+    assert "| junction | priority (right of way by road priority): switched off for the AV " \
+        "and the human car" in markdown
+    assert stats["run"]["junction"].startswith("priority (right of way by road priority)")
     # the report can be redone from the run directory alone
     (report / "stats.json").unlink()
     moodcross("report", str(out))

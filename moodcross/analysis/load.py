@@ -136,6 +136,7 @@ class RunData:
     seed: int
     participants_config: int | None
     driver: str | None
+    junction_control: str | None = None  # what the run switched off (manifest), if recorded
 
 
 def _read_table(path: Path, columns: dict[str, Parser]) -> pd.DataFrame:
@@ -244,4 +245,17 @@ def load_run(run_dir: Path) -> RunData:
         seed=int(config["seed"]),
         participants_config=participants if isinstance(participants, int) else None,
         driver=str(driver_name) if driver_name is not None else None,
+        junction_control=_manifest_text(run_dir, "junction_control"),
     )
+
+
+def _manifest_text(run_dir: Path, key: str) -> str | None:
+    """One text field of the run's manifest.json; None when absent or unreadable (the tables
+    are what a report needs; the manifest only adds context)."""
+    import json
+
+    try:
+        value = json.loads((run_dir / "manifest.json").read_text(encoding="utf-8")).get(key)
+    except (OSError, ValueError, AttributeError):
+        return None
+    return value if isinstance(value, str) else None

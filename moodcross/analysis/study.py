@@ -232,9 +232,9 @@ def run_summary(run: RunData) -> dict[str, Any]:
         "av_timed_out": int(trials["av_timed_out"].sum()),
         "human_timed_out": int(trials["human_timed_out"].sum()),
         "decisions_model_differs_from_phase": int((expected["model"] != expected_model).sum()),
-        # a place for one line about the junction control (signals, right-of-way rules the
-        # run disabled) once the run directory records it; None: nothing recorded
-        "junction": None,
+        # what SUMO would enforce at the junction and that the two cars ignored it (signals,
+        # right-of-way rules); None when the run directory does not record it
+        "junction": run.junction_control,
     }
 
 
