@@ -147,3 +147,20 @@ def test_mixed_model_on_constant_data_is_not_testable():
 def test_mean_ci_of_one_value_has_no_interval():
     assert mean_ci([2.0]) == {"n": 1, "mean": 2.0, "sd": None, "se": None, "ci_low": None,
                               "ci_high": None}
+
+
+def test_participant_rule_2_needs_the_per_participant_tests_beside_the_mixed_model(tmp_path):
+    from moodcross.analysis.claims import claims
+    from moodcross.analysis.study import analyse
+
+    # A mixed model whose participant variance collapsed reports the pooled interaction; the
+    # rule also asks the participants (paired t and Wilcoxon of gain[sad] - gain[happy]).
+    stats = analyse(load_run(write_synthetic_run(tmp_path / "run", participants=12, seed=4)))
+    completion = stats["participant_level"]["completion"]
+    completion["interaction"].update(estimate=1.5, p_value=1e-7, testable=True)
+    verdicts = {}
+    for p in (0.3, 0.01):
+        for test in ("paired_t", "wilcoxon"):
+            completion["mood_difference"][test].update(p_value=p, testable=True)
+        verdicts[p] = next(c for c in claims(stats) if c["id"] == 2)["verdict_participant"]
+    assert verdicts == {0.3: "not reproduced", 0.01: "reproduced"}

@@ -29,13 +29,15 @@ RULES_PARTICIPANT = {
     2: (
         "data: >= 2 participants with unaware and aware completed trials under both moods; "
         "direction: the mixed model's interaction estimate gain[sad] - gain[happy] > 0; "
-        "reproduced iff that interaction term has p < 0.05"
+        "reproduced iff that interaction term and the paired t-test and the Wilcoxon test of "
+        "the per-participant gain[sad] - gain[happy] all have p < 0.05"
     ),
     3: (
         "data: as for 2; direction: the mean per-participant speed difference (aware - unaware) "
         "> 0 and the mixed model's interaction estimate diff[sad] - diff[happy] > 0; reproduced "
-        "iff the paired t-test and the Wilcoxon test of the per-participant speed differences "
-        "and the mixed model's interaction term all have p < 0.05"
+        "iff the paired t-test and the Wilcoxon test of the per-participant speed differences, "
+        "the same two tests of the per-participant diff[sad] - diff[happy] and the mixed "
+        "model's interaction term all have p < 0.05"
     ),
     4: (
         "data: >= 2 participants with decisions of both learned models; direction: the mean "
@@ -98,15 +100,20 @@ def _claim2(s: dict[str, Any]) -> tuple[str, str]:
         f"gain per participant {_num(gain['summary']['mean'], '+.2f')} s [95% CI "
         f"{_num(gain['summary']['ci_low'], '+.2f')}, {_num(gain['summary']['ci_high'], '+.2f')}]"
         f"; mixed-model interaction {_num(inter['estimate'], '+.3f')} s, p = "
-        f"{_p(inter['p_value'])} (paired gain[sad] - gain[happy] p = "
-        f"{_p(diff['paired_t']['p_value'])})"
+        f"{_p(inter['p_value'])}; per participant gain[sad] - gain[happy] paired t p = "
+        f"{_p(diff['paired_t']['p_value'])}, Wilcoxon p = {_p(diff['wilcoxon']['p_value'])}"
     )
-    return _decide(data, direction, inter["testable"], _p_below(inter, ALPHA)), text
+    # A random intercept leaves each person's own model effect unmodelled (its variance is
+    # often estimated at 0, and the model is then pooled OLS), so the per-participant
+    # differences, the design's unit of replication, must agree too (as in rule 1).
+    tests = (inter, diff["paired_t"], diff["wilcoxon"])
+    return _decide(data, direction, all(t["testable"] for t in tests),
+                   all(_p_below(t, ALPHA) for t in tests)), text
 
 
 def _claim3(s: dict[str, Any]) -> tuple[str, str]:
     sp = s["participant_level"]["speed"]
-    d, inter = sp["difference"], sp["interaction"]
+    d, inter, mood_diff = sp["difference"], sp["interaction"], sp["mood_difference"]
     mean = d["summary"]["mean"]
     data = _interaction_data(sp) and mean is not None
     direction = (data and mean > 0 and inter["estimate"] is not None
@@ -115,9 +122,10 @@ def _claim3(s: dict[str, Any]) -> tuple[str, str]:
         f"aware - unaware speed per participant {_num(mean, '+.3f')} m/s (paired t p = "
         f"{_p(d['paired_t']['p_value'])}, Wilcoxon p = {_p(d['wilcoxon']['p_value'])}); "
         f"mixed-model interaction {_num(inter['estimate'], '+.3f')} m/s, p = "
-        f"{_p(inter['p_value'])}"
+        f"{_p(inter['p_value'])}; per participant diff[sad] - diff[happy] paired t p = "
+        f"{_p(mood_diff['paired_t']['p_value'])}"
     )
-    tests = (d["paired_t"], d["wilcoxon"], inter)
+    tests = (d["paired_t"], d["wilcoxon"], inter, mood_diff["paired_t"], mood_diff["wilcoxon"])
     return _decide(data, direction, all(t["testable"] for t in tests),
                    all(_p_below(t, ALPHA) for t in tests)), text
 
