@@ -9,8 +9,8 @@ target network and the terminal state after the last decision valued 0 (y_T = r_
 decision adds its own negative reward, where under "mc" it raises the earlier targets.
 
 Monte-Carlo ("mc"): the same sentence read as the regression target itself, y_i =
-gamma^(T-i) * r^T, with the episode reward r^T = -t - 100 * crashed. i counts decisions from 1, so the last decision is
-regressed on r^T itself and the first on gamma^(T-1) * r^T.
+gamma^(T-i) * r^T, with the episode reward r^T = -t - 100 * crashed. i counts decisions from 1,
+so the last decision is regressed on r^T itself and the first on gamma^(T-1) * r^T.
 
 TD (offered as a setting): the standard one-step target y_i = r_i + gamma * max_a Q'(s_{i+1}, a)
 with Q' a periodically copied target network, no bootstrap after the last decision, and the

@@ -23,7 +23,8 @@ from moodcross.errors import MoodcrossError
 
 TRIAL_COLUMNS = (
     "participant", "trial", "block", "song", "mood", "phase", "av_time", "human_time",
-    "crashed", "timed_out", "av_timed_out", "human_timed_out", "av_mean_speed", "human_mean_speed", "reward", "n_decisions",
+    "crashed", "timed_out", "av_timed_out", "human_timed_out", "av_mean_speed",
+    "human_mean_speed", "reward", "n_decisions",
 )
 DECISION_COLUMNS = (
     "participant", "trial", "index", "point", "action", "model", "time", "av_pos",

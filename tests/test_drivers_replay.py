@@ -13,7 +13,8 @@ from drivers.testing import Crossing, ScriptedAV, run_trial
 
 
 def view(t: float, pos: float = 0.0, dt: float = 0.1) -> DriverView:
-    return DriverView(t, dt, pos - 100.0, 0.0, -100.0, 0.0, 160.0, pos, -7.0, 6.1, False, False, 16.67)
+    return DriverView(t, dt, pos - 100.0, 0.0, -100.0, 0.0, 160.0, pos, -7.0, 6.1, False, False,
+                      16.67)
 
 
 def write(tmp_path: Path, text: str) -> Path:
