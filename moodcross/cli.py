@@ -32,6 +32,18 @@ def _edges(text: str) -> list[str]:
     return [e.strip() for e in text.split(",") if e.strip()]
 
 
+def study_flags(parser: argparse.ArgumentParser,
+                participants: str = "number of simulated participants") -> None:
+    """The flags that override a study configuration, shared by `run` and `play`."""
+    parser.add_argument("--config", help="study settings (TOML); flags override it")
+    parser.add_argument("--participants", type=int, help=participants)
+    parser.add_argument("--seed", type=int, help="root seed of every random stream")
+    parser.add_argument("--net", help="network: a shipped name, a spec .toml or a .net.xml")
+    parser.add_argument("--av-route", type=_edges, help="AV edges (with a bare .net.xml)")
+    parser.add_argument("--human-route", type=_edges,
+                        help="human edges (with a bare .net.xml)")
+
+
 def cmd_check_net(args: argparse.Namespace) -> int:
     from sumo_net.spec import load_network
 
@@ -118,12 +130,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     run = sub.add_parser("run", help="run the study (default: the paper's full study)")
-    run.add_argument("--config", help="study settings (TOML); flags override it")
-    run.add_argument("--participants", type=int, help="number of simulated participants")
-    run.add_argument("--seed", type=int, help="root seed of every random stream")
-    run.add_argument("--net", help="network: a shipped name, a spec .toml or a .net.xml")
-    run.add_argument("--av-route", type=_edges, help="AV edges (with a bare .net.xml)")
-    run.add_argument("--human-route", type=_edges, help="human edges (with a bare .net.xml)")
+    study_flags(run)
     run.add_argument("--driver", help="human-driver plugin (see `moodcross drivers`)")
     run.add_argument("--driver-param", action="append", default=[], metavar="KEY=VALUE",
                      help="a driver parameter; repeatable")
@@ -168,7 +175,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     from moodcross.play.cli import add_parser as add_play_parser  # pygame is imported lazily
 
-    add_play_parser(sub, _edges)
+    add_play_parser(sub, study_flags)
     return parser
 
 

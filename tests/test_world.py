@@ -14,7 +14,7 @@ from drivers.base import BRAKE, DriverCommand
 from sumo_net.errors import NetworkError
 from sumo_net.spec import load_network
 from sumo_net.world import AV, HUMAN, World
-from tests.conftest import write_net, write_spec
+from tests import nets
 
 FAST = 14.0
 
@@ -260,22 +260,8 @@ def test_background_vehicles_never_count_as_our_crash(tmp_path: Path, crossing,
 
 # --- other networks ----------------------------------------------------------------------------
 
-SKEWED_NODES = """
-<node id="C" x="0" y="0" type="priority"/>
-<node id="W" x="-150" y="-30"/> <node id="E" x="80" y="10"/>
-<node id="S" x="20" y="-90"/> <node id="N" x="-25" y="100"/>
-"""
-SKEWED_EDGES = """
-<edge id="in_av" from="W" to="C" priority="2" numLanes="2"/>
-<edge id="out_av" from="C" to="E" priority="2" numLanes="2"/>
-<edge id="in_h" from="S" to="C" priority="1"/> <edge id="out_h" from="C" to="N" priority="1"/>
-"""
-
-
 def test_a_skewed_two_lane_network_runs_a_full_trial(tmp_path: Path, make_world) -> None:
-    net = write_net(tmp_path, SKEWED_NODES, SKEWED_EDGES, name="skewed")
-    spec = load_network(write_spec(tmp_path, net, '["in_av", "out_av"]', '["in_h", "out_h"]',
-                                   "fast_speed = 12.0\nslow_speed = 6.0", name="skewed"))
+    spec = load_network(nets.build(tmp_path, "skewed"))
     assert spec.av_path.length > 200
     start, mid, stop = spec.decision_positions
     assert start < mid < stop < spec.av_conflict

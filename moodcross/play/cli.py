@@ -12,19 +12,15 @@ from moodcross.errors import MoodcrossError
 from moodcross.play import require_pygame
 
 
-def add_parser(sub: argparse._SubParsersAction, edges: Callable[[str], list[str]]) -> None:
+def add_parser(sub: argparse._SubParsersAction,
+               study_flags: Callable[..., None]) -> None:
     """Register the `play` subcommand on the CLI's subparsers."""
     play = sub.add_parser("play", help="run one person's session in real time (window, "
                           "keyboard, music); pip install -e '.[play]'")
     play.add_argument("--study", required=True, help="study directory (created on first use)")
     play.add_argument("--participant", required=True, type=int,
                       help="participant number (0-based, decides the counterbalancing)")
-    play.add_argument("--config", help="study settings (TOML), as for `moodcross run`")
-    play.add_argument("--seed", type=int, help="root seed of every random stream")
-    play.add_argument("--participants", type=int, help="planned study size")
-    play.add_argument("--net", help="network: a shipped name, a spec .toml or a .net.xml")
-    play.add_argument("--av-route", type=edges, help="AV edges (with a bare .net.xml)")
-    play.add_argument("--human-route", type=edges, help="human edges (with a bare .net.xml)")
+    study_flags(play, participants="planned study size (it decides the counterbalancing)")
     play.add_argument("--driver-param", action="append", default=[], metavar="KEY=VALUE",
                       help="a `human` driver parameter (top_speed, ...); repeatable")
     play.add_argument("--warmup", type=int, metavar="N",
