@@ -15,11 +15,13 @@ class Progress:
 
     def __init__(self, total_trials: int, done_trials: int, participants: int,
                  done_participants: int, *, quiet: bool, stream: TextIO | None = None,
-                 advance: Callable[[int], None] | None = None) -> None:
+                 advance: Callable[[int], None] | None = None,
+                 unit: str = "participant") -> None:
         self._advance = advance
         if advance is not None:
             advance(done_trials)
             quiet = True
+        self._unit = unit
         self._stream = stream or sys.stderr
         self._quiet = quiet
         self._participants, self._done = participants, done_participants
@@ -33,19 +35,19 @@ class Progress:
                              desc="trials", dynamic_ncols=True, smoothing=0.1,
                              file=self._stream)
 
-    def trial(self) -> None:
-        self._trials += 1
+    def trial(self, n: int = 1) -> None:
+        self._trials += n
         if self._advance is not None:
-            self._advance(1)
+            self._advance(n)
         if self._bar is not None:
-            self._bar.update(1)
+            self._bar.update(n)
 
-    def participant_done(self, participant: int) -> None:
+    def participant_done(self, participant: int | str) -> None:
         self._done += 1
         if self._quiet or self._bar is not None:
             return
-        print(f"moodcross: participant {participant} done ({self._done}/{self._participants} "
-              f"participants, {self._trials}/{self._total} trials, "
+        print(f"moodcross: {self._unit} {participant} done ({self._done}/{self._participants} "
+              f"{self._unit}s, {self._trials}/{self._total} trials, "
               f"{time.monotonic() - self._start:.0f} s)", file=self._stream, flush=True)
 
     def close(self) -> None:

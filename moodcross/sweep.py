@@ -36,6 +36,7 @@ from moodcross.config import (
     to_toml,
 )
 from moodcross.errors import MoodcrossError
+from moodcross.progress import Progress
 
 ALIASES = {"seeds": "seed", "driver": "driver.name", "drivers": "driver.name",
            "network": "network.spec", "networks": "network.spec"}
@@ -194,20 +195,23 @@ def run_sweep(path: Path | str, out: Path, *, workers: int = 0, backend: str = "
     RunSettings(workers=workers, backend=backend, ray_address=ray_address)  # fail before running
     total = sum(c.config.participants * c.config.blocks * c.config.trials_per_block
                 for c in combos)
-    bar = _bar(total, quiet)
+    # a bar on a terminal, one plain line per run in a log file
+    bar = Progress(total, 0, len(combos), 0, quiet=quiet, unit="run")
     fresh: list[Path] = []
     try:
         for combo in combos:
             run_dir = out / combo.name
             if _finished(run_dir, combo.config):
-                bar.update(combo.config.participants * combo.config.blocks
-                           * combo.config.trials_per_block)
-                continue
-            resume = run_dir.is_dir() and any(run_dir.iterdir())
-            settings = RunSettings(workers=workers, backend=backend, ray_address=ray_address,
-                                   out=run_dir, resume=resume, quiet=True)
-            run_study(combo.config, settings, progress=bar.update)
-            fresh.append(run_dir)
+                bar.trial(combo.config.participants * combo.config.blocks
+                          * combo.config.trials_per_block)
+            else:
+                resume = run_dir.is_dir() and any(run_dir.iterdir())
+                settings = RunSettings(workers=workers, backend=backend,
+                                       ray_address=ray_address, out=run_dir, resume=resume,
+                                       quiet=True)
+                run_study(combo.config, settings, progress=bar.trial)
+                fresh.append(run_dir)
+            bar.participant_done(combo.name)
     finally:
         bar.close()
     runs = [out / c.name for c in combos]
@@ -215,19 +219,3 @@ def run_sweep(path: Path | str, out: Path, *, workers: int = 0, backend: str = "
     return write_comparison(runs, out / "comparison", reports_for=fresh + [
         r for r in runs if not (r / "report" / "stats.json").is_file()])
 
-
-class _Quiet:
-    def update(self, n: int = 1) -> None:
-        pass
-
-    def close(self) -> None:
-        pass
-
-
-def _bar(total: int, quiet: bool) -> Any:
-    if quiet:
-        return _Quiet()
-    from tqdm import tqdm
-
-    return tqdm(total=total, unit="trial", desc="sweep trials", dynamic_ncols=True,
-                smoothing=0.1)

@@ -39,8 +39,18 @@ def swept(tmp_path_factory) -> tuple[Path, Path]:
     root = tmp_path_factory.mktemp("sweep")
     write(root / "small.toml", SMALL)
     sweep = write(root / "sweep.toml", SWEEP)
-    moodcross("sweep", str(sweep), "--out", str(root / "out"), "--workers", "2", "--quiet")
+    proc = moodcross("sweep", str(sweep), "--out", str(root / "out"), "--workers", "2")
+    write(root / "sweep.err", proc.stderr)
     return root, root / "out"
+
+
+def test_progress_to_a_file_is_one_plain_line_per_run(swept):
+    root, _ = swept
+    err = (root / "sweep.err").read_text()
+    assert "\r" not in err  # no bar redraws in a log file
+    lines = [ln for ln in err.splitlines() if ln.startswith("moodcross: run ")]
+    assert [ln.split(" done (")[0] for ln in lines] == [f"moodcross: run {n}" for n in RUNS]
+    assert lines[-1].split(" done (")[1].startswith("4/4 runs, 32/32 trials")
 
 
 def _files(run_dir: Path) -> dict[str, bytes]:
