@@ -17,9 +17,10 @@ import numpy as np
 import sumolib
 from gymnasium.error import DependencyNotInstalled
 from PIL import Image, ImageDraw, ImageFont
-from sumolib.geomhelper import move2side, polyLength, positionAtShapeOffset, rotationAtShapeOffset
+from sumolib.geomhelper import move2side
 
-from sumo_net.spec import NetworkSpec, RoutePath, VehicleSpec
+from sumo_net.geometry import RoutePath, Track
+from sumo_net.spec import NetworkSpec, VehicleSpec
 from sumo_net.world import Snapshot
 
 GRASS, ROAD, BORDER, PANEL = (70, 115, 70), (85, 85, 90), (200, 200, 200), (28, 28, 34)
@@ -56,15 +57,10 @@ class Renderer:
         self.spec = spec
         net = sumolib.net.readNet(str(spec.net_file), withInternal=True)
         lanes = [lane for edge in net.getEdges(withInternal=True) for lane in edge.getLanes()]
-        # lane id -> (shape, shape length / lane length): SUMO positions are lane lengths
-        self._shapes = {lane.getID(): (lane.getShape(),
-                                       polyLength(lane.getShape()) / lane.getLength())
-                        for lane in lanes}
-        ours = [self._shapes[lane][0] for lane in (*spec.av_path.lanes, *spec.human_path.lanes)]
-        xs = [x for shape in ours for x, _ in shape]
-        ys = [y for shape in ours for _, y in shape]
-        span = max(max(xs) - min(xs), max(ys) - min(ys)) + 2 * margin
-        cx, cy = (max(xs) + min(xs)) / 2, (max(ys) + min(ys)) / 2
+        self.track = Track(spec, margin=0.0)
+        x0, y0, x1, y1 = self.track.bounds
+        span = max(x1 - x0, y1 - y0) + 2 * margin
+        cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
         self.size, self.panel = size, panel
         self.main = _View(cx - span / 2, cy + span / 2, size / span, size, size)
         self.conflict = self._point(spec.av_path, spec.av_conflict)
@@ -109,7 +105,8 @@ class Renderer:
         spec = self.spec
         for path, colour in ((spec.av_path, AV_BLUE), (spec.human_path, HUMAN_RED)):
             for lane_id in path.lanes:
-                self._line(draw, view, self._shapes[lane_id][0], _mix(colour, ROAD, 0.35), 0.4)
+                self._line(draw, view, self.track.lanes[lane_id].shape, _mix(colour, ROAD, 0.35),
+                           0.4)
         cx, cy = view.px(*self.conflict)
         r = max(3.0, 1.0 * view.scale)
         draw.line([(cx - r, cy - r), (cx + r, cy + r)], fill=CRASH, width=2)
@@ -128,22 +125,17 @@ class Renderer:
         draw.text((x, y + 56), "white nose: heading", font=self.small, fill=DIM)
 
     def _point(self, path: RoutePath, arc: float) -> tuple[float, float]:
-        lane, pos = path.locate(min(max(arc, 0.0), path.length))
-        shape, factor = self._shapes[lane]
-        return positionAtShapeOffset(shape, min(pos * factor, polyLength(shape) - 1e-6))
+        x, y, _ = self.track.pose(path, min(max(arc, 0.0), path.length))
+        return x, y
 
     def _car(self, path: RoutePath, vtype: VehicleSpec, arc: float):
         """The car's rectangle and its nose triangle (metres) with its front at `arc`."""
-        lane, pos = path.locate(min(max(arc, 0.0), path.length))
-        shape, factor = self._shapes[lane]
-        offset = min(pos * factor, polyLength(shape) - 1e-6)  # None exactly at the end
-        x, y = positionAtShapeOffset(shape, offset)
-        angle = rotationAtShapeOffset(shape, offset)  # radians, mathematical
+        arc = min(max(arc, 0.0), path.length)
+        body = self.track.car(path, vtype, arc)
+        x, y, angle = self.track.pose(path, arc)
         fx, fy = math.cos(angle), math.sin(angle)
         lx, ly = -fy * vtype.width / 2, fx * vtype.width / 2
-        bx, by = x - fx * vtype.length, y - fy * vtype.length
         nose = vtype.length * 0.3
-        body = [(x + lx, y + ly), (x - lx, y - ly), (bx - lx, by - ly), (bx + lx, by + ly)]
         tip = [(x, y), (x - fx * nose + lx * 0.8, y - fy * nose + ly * 0.8),
                (x - fx * nose - lx * 0.8, y - fy * nose - ly * 0.8)]
         return body, tip

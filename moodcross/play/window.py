@@ -11,7 +11,7 @@ from drivers.base import DriverView
 from drivers.human import KEY_HELP, control_of
 from moodcross.errors import MoodcrossError
 from moodcross.play import require_pygame
-from moodcross.play.geometry import Point, Track
+from sumo_net.geometry import Point, Track
 from sumo_net.spec import NetworkSpec
 from sumo_net.world import Snapshot
 
