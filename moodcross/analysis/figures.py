@@ -187,7 +187,7 @@ def fig6(stats: dict[str, Any]) -> Figure:
 def fig7(stats: dict[str, Any]) -> Figure:
     return _action_figure(
         stats["stopline_actions"],
-        "Fig. 7: share of each action at the stop line (decision point 3) per model and music",
+        "Fig. 7: share of each action at the intersection (decision point 3) per model and music",
     )
 
 
