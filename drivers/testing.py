@@ -3,7 +3,8 @@
 Not the study's world: no junction geometry, no SUMO car-following. Each step the driver's
 command moves the human car as SUMO would under speedMode 38 (towards the FORWARD target
 within accel/decel, BRAKE to a standstill, REVERSE back by speed * dt), and a scripted AV
-picks a target speed at the paper's three decision points (start, half-way, its stop line;
+picks a target speed at three decision points (start, half-way to its stop line, its stop
+line: the world's third point lies earlier since issue 10, docs/drivers.md "Calibration";
 after a BRAKE it waits and then goes FAST). A crash is both cars inside the conflict zone.
 Defaults follow the shipped crossing (`sumo_net/networks/crossing`): the human's front
 bumper starts 93.9 m and the AV's 97.1 m before the conflict point, stop lines 5.6 m before
@@ -74,7 +75,7 @@ class ScriptedAV:
             return 0.0
         if self.plan == "K":
             return v
-        half = 0.5 * (c.av_start + c.stopline)  # half-way to its stop line, as the world
+        half = 0.5 * (c.av_start + c.stopline)  # half-way to its stop line
         if self._stage == 0:
             self._stage, self._target = 1, self._speed(self.plan[0])
         if self._stage == 1 and x >= half:

@@ -51,10 +51,6 @@ _PACKAGES = ("moodcross", "eclipse-sumo", "libsumo", "sumolib", "torch", "numpy"
              "pandas", "scipy", "statsmodels", "matplotlib", "tqdm")
 
 
-# the manifest helpers by their old names (moodcross.play's study directory uses them)
-_read_manifest = rundir.read_manifest
-_write_manifest = rundir.write_manifest
-
 
 def default_out(config: StudyConfig) -> Path:
     """runs/<network>-<driver>-seed<N>, with -2, -3, ... appended if that exists already."""
@@ -72,7 +68,7 @@ def resume_command(run_dir: Path) -> str:
     return f"moodcross run --out {shlex.quote(str(run_dir))} --resume"
 
 
-def _versions() -> dict[str, str]:
+def versions() -> dict[str, str]:
     from importlib.metadata import PackageNotFoundError, version
 
     found = {}
@@ -167,7 +163,7 @@ def _execute(config: StudyConfig, settings: RunSettings, out: Path,
             run_dir, status="running", seed=config.seed, participants=config.participants,
             started=before.get("started", _stamp(started)), backend=settings.backend,
             workers=settings.worker_count(), command=list(settings.command) or sys.argv,
-            cwd=os.getcwd(), commit=_commit(), versions=_versions(), inputs=inputs,
+            cwd=os.getcwd(), commit=_commit(), versions=versions(), inputs=inputs,
             junction_control=spec.junction_control, network_warnings=list(spec.warnings))
     except OSError as exc:
         raise MoodcrossError(f"{exc.filename or out}: cannot use as run directory: "

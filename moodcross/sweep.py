@@ -175,6 +175,11 @@ def _finished(run_dir: Path, config: StudyConfig) -> bool:
     if differences:
         raise SweepError(f"{run_dir}: holds a run of a different configuration: "
                          + "; ".join(differences))
+    from moodcross import rundir
+    from moodcross.runner import input_files
+
+    # same config, but a network or replay file edited since: as a resume would, refuse it
+    rundir.check_inputs(run_dir, rundir.hash_inputs(input_files(config)))
     try:
         manifest = json.loads((run_dir / "manifest.json").read_text(encoding="utf-8"))
     except (OSError, json.JSONDecodeError):

@@ -190,7 +190,8 @@ def run_ray(config: StudyConfig, pending: Sequence[int], run_dir: Path, settings
                 trials, decisions, checkpoint = ray.get(ready[0])
             except Exception as exc:  # a RayTaskError wraps the participant's own error
                 cause = getattr(exc, "cause", None) or exc
-                failures.append(Failure(p, str(cause).strip().splitlines()[-1]))
+                lines = str(cause).strip().splitlines()
+                failures.append(Failure(p, lines[-1] if lines else type(cause).__name__))
                 continue
             for path in part_paths(run_dir, p)[:2]:
                 path.unlink(missing_ok=True)
@@ -203,7 +204,9 @@ def run_ray(config: StudyConfig, pending: Sequence[int], run_dir: Path, settings
             writer.close()
             target = checkpoint_path(run_dir, p)
             target.parent.mkdir(parents=True, exist_ok=True)
-            target.write_bytes(checkpoint)
+            partial = target.with_suffix(".tmp")
+            partial.write_bytes(checkpoint)
+            os.replace(partial, target)  # a kill leaves no half-written checkpoint
             mark_done(run_dir, p, len(trials), len(decisions))
             for _ in trials:
                 progress.trial()

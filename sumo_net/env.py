@@ -71,8 +71,10 @@ class CrossingEnv(gym.Env):
     come from the spec (route lengths, max speeds, max trial time).
 
     ## Decision points
-    `start` (reset), `mid` (the AV passes half-way to its stop line), `stopline` (it reaches the
-    stop line) and `after_brake` (the end of a BRAKE's wait). `info["point"]` names the point
+    `start` (reset), `mid` (the AV passes half-way to the intersection point), `stopline` (it
+    reaches the intersection point: its stop line, or earlier where a BRAKE from FAST still
+    stops before the human's lane; `check-net` shows it) and `after_brake` (the end of a
+    BRAKE's wait). `info["point"]` names the point
     of the returned observation ("end" on the last step).
 
     ## Reward and episode end

@@ -228,6 +228,10 @@ def _build(path: Path, raw: Mapping[str, Any]) -> NetworkSpec:
         av_accel=av.accel, av_decel=av.decel, human_limit=min(min(human_path.speeds),
                                                               human.max_speed),
         human_accel=human.accel)
+    if "max_trial_time" not in raw and derived > 3600.0:
+        raise NetworkError(f"{where}: the routes need a trial limit of {derived:g} s (derived "
+                           "from their lengths at the slowest speeds), above 3600 s: set "
+                           "'max_trial_time' or shorten the routes")
     max_time = _number(where, raw, "max_trial_time", derived, low=1.0, high=3600.0)
     spec = NetworkSpec(
         name=path.stem.removesuffix(".net"), net_file=net_file, route_file=route_file,
@@ -237,13 +241,18 @@ def _build(path: Path, raw: Mapping[str, Any]) -> NetworkSpec:
         derived_max_trial_time=derived,
     )
     start, _, inter = spec.decision_positions
-    if inter - start < 2.0 * step * fast:
+    room = 2.0 * step * fast  # the start and the third decision must be steps apart
+    if spec.av_stopline - start < room:
+        raise NetworkError(f"{where}: the AV's approach to its stop line is too short "
+                           f"({spec.av_stopline - start:.1f} m from its start; at least "
+                           f"{room:.1f} m)")
+    if inter - start < room:
+        need = timing.brake_reach(fast, av.decel, step) + timing.BRAKE_MARGIN + room
         raise NetworkError(
             f"{where}: the AV's approach is too short to stop before the conflict zone from "
             f"FAST: it starts {spec.av_zone - start:.1f} m before the human's lane and needs "
-            f"{timing.brake_reach(fast, av.decel, step) + timing.BRAKE_MARGIN:.1f} m to stop "
-            f"from {fast:g} m/s at {av.decel:g} m/s^2 (lower 'fast_speed' or lengthen the "
-            "approach)")
+            f"{need:.1f} m ({fast:g} m/s at {av.decel:g} m/s^2: lower 'fast_speed' or "
+            "lengthen the approach)")
     return spec
 
 

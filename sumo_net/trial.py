@@ -17,11 +17,11 @@ from drivers.base import Driver, DriverCommand, Mood
 from drivers.registry import load_driver, make_driver
 from sumo_net.errors import NetworkError
 from sumo_net.spec import NetworkSpec, load_network
+from sumo_net.timing import BRAKE_WAIT
 from sumo_net.world import Snapshot, World
 
 ACTIONS = ("FAST", "SLOW", "BRAKE")
 FAST, SLOW, BRAKE = range(3)
-BRAKE_WAIT = (3.0, 5.0)  # s, the paper's "randomized duration of 3-5 seconds"
 # When the 3-5 s wait after a BRAKE starts: "stop" (once the AV has stopped, the paper's "after
 # waiting": docs/design.md) or "command" (from the BRAKE command itself).
 BRAKE_WAIT_FROM = ("stop", "command")

@@ -48,7 +48,8 @@ class Snapshot(NamedTuple):
     human_done: bool
     crashed: bool
     timed_out: bool
-    event: str | None  # the decision point the AV passed in this step ("mid", "stopline")
+    event: str | None  # the decision point the AV passed in this step ("mid", "stopline":
+    # the intersection point, sumo_net.timing)
 
     @property
     def over(self) -> bool:

@@ -118,6 +118,26 @@ def test_sweep_with_a_changed_base_refuses_to_mix_configurations(swept, tmp_path
     assert err.count("\n") == 1 and "different configuration" in err and "trials_per_block" in err
 
 
+def test_a_finished_run_whose_input_file_changed_is_refused(tmp_path, capsys):
+    import shutil
+
+    from sumo_net.netbuild import NETWORKS_DIR
+
+    for name in ("crossing.toml", "crossing.net.xml"):
+        shutil.copy(NETWORKS_DIR / "crossing" / name, tmp_path / name)
+    write(tmp_path / "small.toml", SMALL.replace("participants = 2", "participants = 1"))
+    sweep = write(tmp_path / "sweep.toml",
+                  'base = "small.toml"\n[axes]\nnetwork = ["crossing.toml"]\n')
+    out = tmp_path / "out"
+    assert main(["sweep", str(sweep), "--out", str(out), "--quiet", "--workers", "1"]) == 0
+    spec = tmp_path / "crossing.toml"
+    spec.write_text(spec.read_text().replace("fast_speed = 14.0", "fast_speed = 13.0"))
+    capsys.readouterr()
+    assert main(["sweep", str(sweep), "--out", str(out), "--quiet", "--workers", "1"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "crossing.toml: changed since the run started" in err
+
+
 # -- the sweep file ------------------------------------------------------------------------
 
 

@@ -28,13 +28,15 @@ RULES_PARTICIPANT = {
     ),
     2: (
         "data: >= 2 participants with unaware and aware completed trials under both moods; "
-        "direction: the mixed model's interaction estimate gain[sad] - gain[happy] > 0; "
-        "reproduced iff that interaction term and the paired t-test and the Wilcoxon test of "
-        "the per-participant gain[sad] - gain[happy] all have p < 0.05"
+        "direction: the mixed model's interaction estimate and the mean per-participant "
+        "gain[sad] - gain[happy] are > 0; reproduced iff that interaction term and the paired "
+        "t-test and the Wilcoxon test of the per-participant gain[sad] - gain[happy] all have "
+        "p < 0.05"
     ),
     3: (
         "data: as for 2; direction: the mean per-participant speed difference (aware - unaware) "
-        "> 0 and the mixed model's interaction estimate diff[sad] - diff[happy] > 0; reproduced "
+        "> 0 and the mixed model's interaction estimate and the mean per-participant "
+        "diff[sad] - diff[happy] are > 0; reproduced "
         "iff the paired t-test and the Wilcoxon test of the per-participant speed differences, "
         "the same two tests of the per-participant diff[sad] - diff[happy] and the mixed "
         "model's interaction term all have p < 0.05"
@@ -95,7 +97,8 @@ def _claim2(s: dict[str, Any]) -> tuple[str, str]:
     inter, gain = c["interaction"], c["difference"]
     diff = c["mood_difference"]
     data = _interaction_data(c)
-    direction = data and inter["estimate"] is not None and inter["estimate"] > 0
+    direction = (data and inter["estimate"] is not None and inter["estimate"] > 0
+                 and (diff["summary"]["mean"] or 0.0) > 0)
     text = (
         f"gain per participant {_num(gain['summary']['mean'], '+.2f')} s [95% CI "
         f"{_num(gain['summary']['ci_low'], '+.2f')}, {_num(gain['summary']['ci_high'], '+.2f')}]"
@@ -117,7 +120,7 @@ def _claim3(s: dict[str, Any]) -> tuple[str, str]:
     mean = d["summary"]["mean"]
     data = _interaction_data(sp) and mean is not None
     direction = (data and mean > 0 and inter["estimate"] is not None
-                 and inter["estimate"] > 0)
+                 and inter["estimate"] > 0 and (mood_diff["summary"]["mean"] or 0.0) > 0)
     text = (
         f"aware - unaware speed per participant {_num(mean, '+.3f')} m/s (paired t p = "
         f"{_p(d['paired_t']['p_value'])}, Wilcoxon p = {_p(d['wilcoxon']['p_value'])}); "

@@ -13,7 +13,8 @@ from pathlib import Path
 from moodcross.config import DriverSettings, StudyConfig, diff_configs, load_config, to_toml
 from moodcross.errors import MoodcrossError
 from moodcross.records import is_done, merge_parts, part_paths, read_lines
-from moodcross.runner import _read_manifest, _versions, _write_manifest
+from moodcross.rundir import read_manifest, write_manifest
+from moodcross.runner import versions
 
 PLAY_WARMUP_TRIALS = 10
 """Practice trials when no --config says otherwise: ~3 minutes at ~18 s a trial (the paper)."""
@@ -56,7 +57,7 @@ def prepare(study: Path, config: StudyConfig, participant: int, resume: bool) ->
 def _prepare(study: Path, config: StudyConfig, participant: int, resume: bool) -> None:
     recorded = study / "config.toml"
     if study.exists() and any(study.iterdir()):
-        if not recorded.is_file() or _read_manifest(study).get("kind") != "play":
+        if not recorded.is_file() or read_manifest(study).get("kind") != "play":
             raise MoodcrossError(f"{study}: exists and is not a moodcross play study")
         differences = diff_configs(load_config(recorded), config)
         if differences:
@@ -65,8 +66,8 @@ def _prepare(study: Path, config: StudyConfig, participant: int, resume: bool) -
     else:
         (study / "parts").mkdir(parents=True, exist_ok=True)
         recorded.write_text(to_toml(config), encoding="utf-8")
-        _write_manifest(study, kind="play", seed=config.seed, participants=[],
-                        versions=_versions())
+        write_manifest(study, kind="play", seed=config.seed, participants=[],
+                        versions=versions())
     per_participant = config.blocks * config.trials_per_block
     if is_done(study, participant, per_participant):
         raise MoodcrossError(f"{study}: participant {participant} is already recorded; "
@@ -88,12 +89,12 @@ def merge(study: Path, config: StudyConfig) -> list[int]:
     """trials.csv / decisions.csv from every finished participant, listed in the manifest."""
     done = finished(study, config)
     merge_parts(study, done)
-    _write_manifest(study, participants=done)
+    write_manifest(study, participants=done)
     return done
 
 
 def note_session(study: Path, participant: int, **fields: object) -> None:
     """Record a participant's session state (status, music) in manifest.json."""
-    sessions = dict(_read_manifest(study).get("sessions", {}))
+    sessions = dict(read_manifest(study).get("sessions", {}))
     sessions[str(participant)] = {**sessions.get(str(participant), {}), **fields}
-    _write_manifest(study, sessions=sessions, versions=_versions())
+    write_manifest(study, sessions=sessions, versions=versions())
