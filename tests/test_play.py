@@ -152,6 +152,27 @@ def test_second_participant_joins_and_a_recorded_one_is_refused(study, files, ca
     assert main(["report", str(study)]) == 0
 
 
+def test_a_study_in_use_by_another_session_is_refused(study, files, capsys):
+    import subprocess
+    import sys
+
+    # another process holds the study (a session running at a second station)
+    holder = subprocess.Popen(
+        [sys.executable, "-c", "import sys, time; from moodcross import rundir; "
+         "rundir.lock(__import__('pathlib').Path(sys.argv[1])); print('held', flush=True); "
+         "time.sleep(30)", str(study)], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        capsys.readouterr()
+        assert play(files, study, 3) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "in use by another moodcross run" in err
+    finally:
+        holder.kill()
+        holder.wait()
+    assert not (study / "parts" / "p003.trials.csv").exists()
+
+
 def test_esc_pauses_and_quitting_keeps_trials_then_resume_finishes(files, capsys):
     """Esc mid-session, then Q in the pause dialog; --resume finishes the session, and the
     tables equal an uninterrupted session's (scripted input, same seeds)."""

@@ -10,6 +10,7 @@ from pathlib import Path
 from moodcross.config import ConfigError, apply_overrides
 from moodcross.errors import MoodcrossError
 from moodcross.play import require_pygame
+from moodcross.rundir import unlock
 
 
 def add_parser(sub: argparse._SubParsersAction,
@@ -38,8 +39,7 @@ def add_parser(sub: argparse._SubParsersAction,
 def play_from_cli(args: argparse.Namespace) -> int:
     from drivers.human import ScriptedKeys
     from moodcross.play.music import load_music
-    from moodcross.play.session import PlayOptions, PlaySession, SessionQuit
-    from moodcross.play.study import merge, note_session, prepare, study_config
+    from moodcross.play.study import study_config
     from moodcross.session import study_network
 
     if not args.speed > 0:
@@ -70,6 +70,16 @@ def play_from_cli(args: argparse.Namespace) -> int:
     if args.input is not None:
         ScriptedKeys(args.input)  # a bad timeline fails in one line before anything starts
     require_pygame()
+    try:
+        return _play(args, study, config, spec, music)
+    finally:
+        unlock(study)
+
+
+def _play(args: argparse.Namespace, study: Path, config, spec, music) -> int:
+    from moodcross.play.session import PlayOptions, PlaySession, SessionQuit
+    from moodcross.play.study import merge, note_session, prepare
+
     prepare(study, config, args.participant, args.resume)
     options = PlayOptions(study=study, participant=args.participant, music=music,
                           input=args.input, speed=args.speed)

@@ -13,7 +13,7 @@ from pathlib import Path
 from moodcross.config import DriverSettings, StudyConfig, diff_configs, load_config, to_toml
 from moodcross.errors import MoodcrossError
 from moodcross.records import is_done, merge_parts, part_paths, read_lines
-from moodcross.rundir import read_manifest, write_manifest
+from moodcross.rundir import lock, read_manifest, write_manifest
 from moodcross.runner import versions
 
 PLAY_WARMUP_TRIALS = 10
@@ -68,6 +68,8 @@ def _prepare(study: Path, config: StudyConfig, participant: int, resume: bool) -
         recorded.write_text(to_toml(config), encoding="utf-8")
         write_manifest(study, kind="play", seed=config.seed, participants=[],
                         versions=versions())
+    # one session at a time per study: two would append to the same part files and manifest
+    lock(study)
     per_participant = config.blocks * config.trials_per_block
     if is_done(study, participant, per_participant):
         raise MoodcrossError(f"{study}: participant {participant} is already recorded; "
