@@ -194,7 +194,7 @@ class Track:
 
     def __init__(self, spec: NetworkSpec, margin: float = 5.0) -> None:
         self.spec = spec
-        net = sumolib.net.readNet(str(spec.net_file), withInternal=True)
+        self.net = net = sumolib.net.readNet(str(spec.net_file), withInternal=True)
         self.lanes: dict[str, Lane] = {}
         for lane_id in (*spec.av_path.lanes, *spec.human_path.lanes):
             lane = net.getLane(lane_id)
@@ -215,10 +215,15 @@ class Track:
         return x, y, rotationAtShapeOffset(lane.shape, offset)
 
     def car(self, path: RoutePath, vtype: VehicleSpec, arc: float) -> list[Point]:
-        """The car's four corners (front left, front right, rear right, rear left) when its
-        front bumper is `arc` m along its route."""
+        """The car's four corners when its front bumper is `arc` m along its route."""
         x, y, angle = self.pose(path, arc)
-        fx, fy = math.cos(angle), math.sin(angle)
-        lx, ly = -fy * vtype.width / 2, fx * vtype.width / 2
-        bx, by = x - fx * vtype.length, y - fy * vtype.length
-        return [(x + lx, y + ly), (x - lx, y - ly), (bx - lx, by - ly), (bx + lx, by + ly)]
+        return rectangle(x, y, math.cos(angle), math.sin(angle), vtype.length, vtype.width)
+
+
+def rectangle(x: float, y: float, fx: float, fy: float, length: float,
+              width: float) -> list[Point]:
+    """A car's four corners (front left, front right, rear right, rear left) from its front
+    bumper's centre (x, y) and its unit forward vector (fx, fy)."""
+    lx, ly = -fy * width / 2, fx * width / 2
+    bx, by = x - fx * length, y - fy * length
+    return [(x + lx, y + ly), (x - lx, y - ly), (bx - lx, by - ly), (bx + lx, by + ly)]

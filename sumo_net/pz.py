@@ -35,7 +35,7 @@ from sumo_net.env import REWARD_MODES, action_index, mood_option, observation, o
 from sumo_net.env_worker import RemoteTrial, open_trial
 from sumo_net.errors import NetworkError
 from sumo_net.spec import NetworkSpec
-from sumo_net.trial import ACTIONS, network_spec
+from sumo_net.trial import ACTIONS, car_reward, network_spec
 from sumo_net.world import Snapshot
 
 HUMAN_ACTIONS = ("FORWARD", "REVERSE", "BRAKE")
@@ -181,13 +181,10 @@ class CrossingParallelEnv(ParallelEnv):
             for a, r in rewards.items():
                 self._paid[a] += r
             return rewards
-        penalty = self.spec_net.timeout_penalty
-        crash = 100.0 * float(snap.crashed)
-        totals = {}
-        for agent, key in (("av", "av_time"), ("human", "human_time")):
-            t = summary[key]
-            totals[agent] = -(t if t is not None else snap.time) - crash \
-                - penalty * float(summary[f"{agent}_timed_out"])
+        totals = {agent: car_reward(summary[f"{agent}_time"], snap.time, snap.crashed,
+                                    summary[f"{agent}_timed_out"],
+                                    self.spec_net.timeout_penalty)
+                  for agent in ("av", "human")}
         if self.reward_mode == "dense":
             return {a: totals[a] - self._paid[a] for a in totals}
         return totals

@@ -14,12 +14,11 @@ import os
 from typing import Any
 
 import numpy as np
-import sumolib
 from gymnasium.error import DependencyNotInstalled
 from PIL import Image, ImageDraw, ImageFont
 from sumolib.geomhelper import move2side
 
-from sumo_net.geometry import RoutePath, Track
+from sumo_net.geometry import RoutePath, Track, rectangle
 from sumo_net.spec import NetworkSpec, VehicleSpec
 from sumo_net.world import Snapshot
 
@@ -55,9 +54,9 @@ class Renderer:
     def __init__(self, spec: NetworkSpec, size: int = 480, panel: int = 256,
                  margin: float = 8.0, zoom_radius: float = 22.0) -> None:
         self.spec = spec
-        net = sumolib.net.readNet(str(spec.net_file), withInternal=True)
-        lanes = [lane for edge in net.getEdges(withInternal=True) for lane in edge.getLanes()]
         self.track = Track(spec, margin=0.0)
+        lanes = [lane for edge in self.track.net.getEdges(withInternal=True)
+                 for lane in edge.getLanes()]
         x0, y0, x1, y1 = self.track.bounds
         span = max(x1 - x0, y1 - y0) + 2 * margin
         cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
@@ -130,10 +129,9 @@ class Renderer:
 
     def _car(self, path: RoutePath, vtype: VehicleSpec, arc: float):
         """The car's rectangle and its nose triangle (metres) with its front at `arc`."""
-        arc = min(max(arc, 0.0), path.length)
-        body = self.track.car(path, vtype, arc)
-        x, y, angle = self.track.pose(path, arc)
+        x, y, angle = self.track.pose(path, min(max(arc, 0.0), path.length))
         fx, fy = math.cos(angle), math.sin(angle)
+        body = rectangle(x, y, fx, fy, vtype.length, vtype.width)
         lx, ly = -fy * vtype.width / 2, fx * vtype.width / 2
         nose = vtype.length * 0.3
         tip = [(x, y), (x - fx * nose + lx * 0.8, y - fy * nose + ly * 0.8),

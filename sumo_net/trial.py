@@ -25,6 +25,16 @@ FAST, SLOW, BRAKE = range(3)
 # When the 3-5 s wait after a BRAKE starts: "stop" (once the AV has stopped, the paper's "after
 # waiting": docs/design.md) or "command" (from the BRAKE command itself).
 BRAKE_WAIT_FROM = ("stop", "command")
+CRASH_PENALTY = 100.0  # the paper's r = -t - 100 * crashed
+
+
+def car_reward(finish_time: float | None, elapsed: float, crashed: bool, timed_out: bool,
+               timeout_penalty: float) -> float:
+    """A car's episode reward: minus its completion time (the elapsed time if it did not
+    finish), minus the crash penalty, minus the timeout penalty if it was itself unfinished
+    at the limit."""
+    t = finish_time if finish_time is not None else elapsed
+    return -t - CRASH_PENALTY * float(crashed) - timeout_penalty * float(timed_out)
 PARKED = DriverCommand.forward(0.0)
 
 SnapListener = Callable[[Snapshot], None]
@@ -161,7 +171,6 @@ class Trial:
         snap = self.snap
         av_time = self.world.av_finish_time
         human_time = self.world.human_finish_time
-        t = av_time if av_time is not None else snap.time
         # The AV's reward is its own: the human still driving at the limit costs it nothing.
         av_timed_out = snap.timed_out and av_time is None
         sums, steps = self._speed_sums, self._speed_steps
@@ -176,8 +185,8 @@ class Trial:
             "human_timed_out": bool(snap.timed_out and human_time is None),
             "av_mean_speed": sums[0] / steps[0] if steps[0] else 0.0,
             "human_mean_speed": sums[1] / steps[1] if steps[1] else 0.0,
-            "reward": -t - 100.0 * float(snap.crashed)
-            - self.spec.timeout_penalty * float(av_timed_out),
+            "reward": car_reward(av_time, snap.time, snap.crashed, av_timed_out,
+                                 self.spec.timeout_penalty),
             "decisions": list(self.decisions),
         }
 

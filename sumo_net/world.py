@@ -25,6 +25,7 @@ import libsumo
 
 from drivers.base import CommandKind, DriverCommand, DriverView, check_command
 from sumo_net.errors import NetworkError
+from sumo_net.geometry import rectangle
 from sumo_net.spec import NetworkSpec, VehicleSpec
 
 AV, HUMAN = "av", "human"
@@ -322,12 +323,7 @@ def footprint(vid: str, vtype: VehicleSpec) -> list[tuple[float, float]]:
     """The car's rectangle (4 corners) from SUMO's front-bumper position and heading."""
     x, y = libsumo.vehicle.getPosition(vid)
     heading = math.radians(libsumo.vehicle.getAngle(vid))  # navigational: 0 north, clockwise
-    fx, fy = math.sin(heading), math.cos(heading)  # forward unit vector
-    lx, ly = -fy, fx  # left unit vector
-    bx, by = x - fx * vtype.length, y - fy * vtype.length
-    hw = vtype.width / 2
-    return [(x + lx * hw, y + ly * hw), (x - lx * hw, y - ly * hw),
-            (bx - lx * hw, by - ly * hw), (bx + lx * hw, by + ly * hw)]
+    return rectangle(x, y, math.sin(heading), math.cos(heading), vtype.length, vtype.width)
 
 
 def footprints_overlap(a: list[tuple[float, float]], b: list[tuple[float, float]]) -> bool:
