@@ -179,6 +179,7 @@ def _execute(config: StudyConfig, settings: RunSettings, out: Path,
         try:
             _run_participants(config, settings, run_dir, stop, progress)
             merge_parts(run_dir, config.participants)
+            _warn_timeouts(run_dir, spec)
             if report:
                 _write_report(run_dir, end)
             end("finished")
@@ -197,6 +198,25 @@ def _execute(config: StudyConfig, settings: RunSettings, out: Path,
         finally:
             rundir.clean_tmp(run_dir)
     return run_dir
+
+
+TIMEOUT_WARNING = 0.01  # a share of timed-out trials above this is worth a warning
+
+
+def _warn_timeouts(run_dir: Path, spec: NetworkSpec) -> None:
+    """Trials cut by the time limit are left out of the completion times: say so when there
+    are many (a slow driver, or a limit set too short for the routes)."""
+    import csv
+
+    with open(run_dir / "trials.csv", newline="", encoding="utf-8") as fh:
+        rows = [(r["av_timed_out"], r["human_timed_out"]) for r in csv.DictReader(fh)]
+    share = [sum(r[i] == "1" for r in rows) / max(len(rows), 1) for i in (0, 1)]
+    if max(share) > TIMEOUT_WARNING:
+        print(f"moodcross: warning: {100 * share[0]:.1f}% of trials ended with the AV and "
+              f"{100 * share[1]:.1f}% with the human unfinished at the {spec.max_trial_time:g} s "
+              "limit (left out of the completion times): the driver is slower than the limit "
+              "allows for, or max_trial_time is set too short (moodcross check-net shows the "
+              "derived one)", file=sys.stderr)
 
 
 def _run_participants(config: StudyConfig, settings: RunSettings, run_dir: Path,

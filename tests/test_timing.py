@@ -233,3 +233,18 @@ def test_check_net_says_when_signals_are_switched_off(tmp_path: Path) -> None:
     spec = load_network(write_net(tmp_path, nodes, EDGE_EDGES, name="rbl"),
                         av_route=["-h11", "-h12"], human_route=["-v1", "-v2"])
     assert spec.junction_control.startswith("right_before_left (right before left): switched")
+
+
+def test_a_run_with_many_timed_out_trials_says_so(tmp_path: Path, monkeypatch, capsys) -> None:
+    from moodcross.cli import main
+
+    # a participant crawling at 10% of the limit cannot finish within the derived 59 s
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "slow.toml").write_text(
+        "participants = 1\nblocks = 2\ntrials_per_block = 2\nexplore_blocks = 1\n"
+        "[driver.params]\ncruise_share_mean = 0.1\ncruise_share_sd = 0.0\n")
+    assert main(["run", "--config", "slow.toml", "--out", "run", "--quiet", "--no-report",
+                 "--workers", "1"]) == 0
+    err = capsys.readouterr().err
+    assert "moodcross: warning: 0.0% of trials ended with the AV and 100.0% with the human " \
+        "unfinished at the 59 s limit" in err
