@@ -20,6 +20,7 @@ from sumo_net.spec import NetworkSpec, load_network
 from sumo_net.world import World
 from tests import nets
 from tests.conftest import write_net
+from tests.test_spec import CROSS_NODES
 
 pytestmark = pytest.mark.usefixtures("no_world_left_open")
 
@@ -202,11 +203,7 @@ def test_the_driver_view_carries_the_lane_limit_and_the_driver_scales_with_it() 
     assert top[16.67] == pytest.approx(min(share * 16.67, Crossing().max_speed), rel=1e-6)
 
 
-EDGE_NODES = """
-<node id="C" x="0" y="0" type="priority"/>
-<node id="W" x="-120" y="0"/> <node id="E" x="80" y="0"/>
-<node id="S" x="0" y="-120"/> <node id="N" x="0" y="80"/>
-"""
+EDGE_NODES = CROSS_NODES.format(kind="priority")
 EDGE_EDGES = """
 <edge id="-h11" from="W" to="C" priority="2"/> <edge id="-h12" from="C" to="E" priority="2"/>
 <edge id="-v1" from="S" to="C" priority="1"/> <edge id="-v2" from="C" to="N" priority="1"/>
@@ -225,11 +222,11 @@ def test_route_values_starting_with_a_dash_parse_as_written(tmp_path: Path) -> N
 
 
 def test_check_net_says_when_signals_are_switched_off(tmp_path: Path) -> None:
-    nodes = EDGE_NODES.replace('type="priority"', 'type="traffic_light"')
+    nodes = CROSS_NODES.format(kind="traffic_light")
     net = write_net(tmp_path, nodes, EDGE_EDGES, name="tls")
     spec = load_network(net, av_route=["-h11", "-h12"], human_route=["-v1", "-v2"])
     assert spec.junction_control.startswith("traffic_light (traffic light C): switched off")
-    nodes = EDGE_NODES.replace('type="priority"', 'type="right_before_left"')
+    nodes = CROSS_NODES.format(kind="right_before_left")
     spec = load_network(write_net(tmp_path, nodes, EDGE_EDGES, name="rbl"),
                         av_route=["-h11", "-h12"], human_route=["-v1", "-v2"])
     assert spec.junction_control.startswith("right_before_left (right before left): switched")
