@@ -149,6 +149,7 @@ class StackedTrainer:
         size = int(np.prod(shape))
         store = self._store.get(name)
         if store is None or store.numel() < size:
-            store = torch.empty(max(size, 2 * (store.numel() if store is not None else 0)))
+            store = torch.empty(max(size, 2 * (store.numel() if store is not None else 0)),
+                                dtype=self.flat.dtype)
             self._store[name] = store
         return store[:size].view(shape)

@@ -114,7 +114,8 @@ class LearnerPair:
 
     def _set_td_targets(self, batch: Batch) -> None:
         with torch.no_grad():
-            next_q = self.trainer.q_of(self.target_params, torch.from_numpy(batch.next_obs))
+            next_obs = torch.from_numpy(batch.next_obs).to(self.trainer.flat.dtype)
+            next_q = self.trainer.q_of(self.target_params, next_obs)
         y = td_targets(torch.from_numpy(transition_rewards(batch, self.config.target)),
                        torch.from_numpy(batch.dones), next_q, self.config.gamma)
         self.trainer.set_targets(y)

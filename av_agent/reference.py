@@ -33,10 +33,11 @@ class PlainPair:
 
     def load(self, obs: np.ndarray, actions: np.ndarray, targets: np.ndarray) -> None:
         """Normalised observations (N, 9), actions (N,), targets (N,) or (2, N)."""
-        x = torch.from_numpy(np.ascontiguousarray(obs, dtype=np.float32))
+        dtype = next(self.nets[0].parameters()).dtype  # float32, or float64 in parity tests
+        x = torch.from_numpy(np.ascontiguousarray(obs)).to(dtype)
         self._x = [x[:, :UNAWARE_INPUTS].contiguous(), x]
         self._a = torch.from_numpy(np.asarray(actions, dtype=np.int64)).unsqueeze(1)
-        y = torch.as_tensor(np.asarray(targets, dtype=np.float32))
+        y = torch.as_tensor(np.asarray(targets)).to(dtype)
         self._y = [y, y] if y.dim() == 1 else [y[0], y[1]]
 
     def step(self) -> None:

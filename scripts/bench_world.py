@@ -10,7 +10,10 @@ machine noise hits both alike.
 
     python scripts/bench_world.py [--trials 300]
 
-Last line: {"world_trials_per_s", "bare_trials_per_s", "overhead"}.
+Also the `mood` driver's decision cost: one act() call against one bare SUMO step.
+
+Last line: {"world_trials_per_s", "bare_trials_per_s", "overhead", "mood_act_us",
+"act_per_sumo_step"}.
 """
 
 from __future__ import annotations
@@ -21,8 +24,10 @@ import statistics
 import time
 
 import libsumo
+import numpy as np
 
-from drivers.base import DriverCommand
+from drivers.base import DriverCommand, DriverView, Mood
+from drivers.mood import make_mood_driver
 from sumo_net.spec import NetworkSpec, load_network
 from sumo_net.world import AV, HUMAN, World
 
@@ -73,6 +78,21 @@ def bare_trial(args: list[str], spec: NetworkSpec, seed: int, state: str | None)
     return steps
 
 
+def mood_act_seconds(calls: int = 10000) -> float:
+    """Median seconds per act() of the mood driver over an approach at changing gaps."""
+    driver = make_mood_driver({}, np.random.default_rng(0))
+    driver.reset(mood=Mood.SAD, rng=np.random.default_rng(0))
+    views = [DriverView(0.1 * k, 0.1, -60.0 + 0.1 * k, 9.0, -70.0 + 0.14 * k, 14.0, 160.0,
+                        40.0 + 0.1 * k, -7.0, 6.1, False, False, 13.9) for k in range(2000)]
+    rounds = []
+    for _ in range(max(1, calls // len(views))):
+        start = time.perf_counter()
+        for view in views:
+            driver.act(view)
+        rounds.append((time.perf_counter() - start) / len(views))
+    return statistics.median(rounds)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--trials", type=int, default=300)
@@ -97,14 +117,19 @@ def main() -> None:
     world.close()
     assert len(steps) == 1, steps  # all three ran the same trial
     w, b, bl = (statistics.median(times[k]) for k in ("world", "bare", "bare_load"))
-    print(f"steps per trial      {steps.pop()}")
+    n_steps = steps.pop()
+    print(f"steps per trial      {n_steps}")
     print(f"world                {w * 1e3:.2f} ms/trial  ({1 / w:.0f} trials/s)")
     print(f"bare libsumo loop    {b * 1e3:.2f} ms/trial  ({1 / b:.0f} trials/s), same reset "
           "(loadState of an empty state)")
     print(f"bare, load() reset   {bl * 1e3:.2f} ms/trial  ({1 / bl:.0f} trials/s), for reference")
     print(f"overhead             {w / b:.3f}x  (goal <= 1.5)")
+    act, bare_step = mood_act_seconds(), b / n_steps
+    print(f"mood driver act()    {act * 1e6:.1f} us/call = {act / bare_step:.2f} bare SUMO steps "
+          f"({bare_step * 1e6:.1f} us)")
     print(json.dumps({"world_trials_per_s": round(1 / w, 1), "bare_trials_per_s": round(1 / b, 1),
-                      "overhead": round(w / b, 3)}))
+                      "overhead": round(w / b, 3), "mood_act_us": round(act * 1e6, 2),
+                      "act_per_sumo_step": round(act / bare_step, 3)}))
 
 
 if __name__ == "__main__":

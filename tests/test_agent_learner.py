@@ -70,9 +70,22 @@ def test_a_standalone_network_gives_the_pairs_q_values() -> None:
                                    pair.q_values(obs, "aware"), rtol=1e-5, atol=1e-5)
 
 
-def test_td_training_follows_the_plain_loop_with_a_synced_target_network() -> None:
+@pytest.fixture
+def float64():
+    """Parity in float64: in float32 the stacked bmm and the per-model matmul round their sums
+    differently (~1e-7), and 140 Adam steps with target syncs amplify that to ~1e-2 on some
+    CPUs (AVX2 without AVX-512), so a float32 comparison would test the machine, not the maths.
+    """
+    before = torch.get_default_dtype()
+    torch.set_default_dtype(torch.float64)
+    yield
+    torch.set_default_dtype(before)
+
+
+def test_td_training_follows_the_plain_loop_with_a_synced_target_network(float64) -> None:
     cfg = AgentConfig(target="td", iterations=70, target_sync=30, gamma=0.8)
     pair = LearnerPair(cfg, 4)
+    assert pair.trainer.flat.dtype == torch.float64
     rng = np.random.default_rng(4)
     for _ in range(12):
         pair.add_trial(*synthetic_trial(rng))
@@ -82,7 +95,7 @@ def test_td_training_follows_the_plain_loop_with_a_synced_target_network() -> No
     for _ in range(2):  # two training calls: the sync schedule runs across them
         pair.train()
         batch = pair.last_batch
-        x_next = torch.from_numpy(batch.next_obs)
+        x_next = torch.from_numpy(batch.next_obs).double()
         for i in range(cfg.iterations):
             if step % cfg.target_sync == 0:
                 target_nets = copy.deepcopy(plain.nets)
@@ -96,7 +109,7 @@ def test_td_training_follows_the_plain_loop_with_a_synced_target_network() -> No
             step += 1
     assert pair.steps == step == 140
     got, want = pair.state_dict(), plain.state_dict()
-    assert max((got[k] - want[k]).abs().max().item() for k in got) < 1e-4
+    assert max((got[k] - want[k]).abs().max().item() for k in got) < 1e-9
 
 
 @pytest.mark.parametrize("target", ["mc", "td"])

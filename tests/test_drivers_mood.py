@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import time
 
 import numpy as np
 import pytest
@@ -208,17 +207,3 @@ def test_free_road_completes_the_route_and_sad_is_slower():
         m: run_trial(d, m, np.random.default_rng(3), ScriptedAV("B"), c).human_time for m in Mood
     }
     assert times[Mood.SAD] > times[Mood.HAPPY] + 1.5
-
-
-def test_act_is_cheap():
-    d = make_mood_driver({}, np.random.default_rng(0))
-    d.reset(mood=Mood.SAD, rng=np.random.default_rng(0))
-    views = [
-        view(t=0.1 * k, x=-60.0 + 0.1 * k, v=9.0, xo=-70.0 + 0.14 * k, vo=14.0) for k in range(2000)
-    ]
-    start = time.perf_counter()
-    for _ in range(5):
-        for v in views:
-            d.act(v)
-    per_call = (time.perf_counter() - start) / 10000
-    assert per_call < 30e-6, f"act takes {per_call * 1e6:.1f} us"

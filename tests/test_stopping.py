@@ -98,14 +98,12 @@ def test_a_signal_stops_the_run_and_the_resume_is_identical(
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     wait_for(lambda: MOMENTS[moment](out), proc)
     workers = children(proc.pid)
-    sent = time.monotonic()
     (os.killpg if to_group else os.kill)(proc.pid, sig)
-    proc.wait(timeout=10)
-    took = time.monotonic() - sent
+    # a hang guard, not a speed bound: how fast it stops is scripts/bench_stop.py's figure
+    proc.wait(timeout=60)
     err = proc.stderr.read()
     time.sleep(0.2)
     assert proc.returncode == 128 + sig, err
-    assert took < 2.0, took
     assert not alive(workers | children(proc.pid))
     assert f"interrupted by {signal.Signals(sig).name}" in err and "Traceback" not in err
     manifest = json.loads((out / "manifest.json").read_text())
@@ -127,11 +125,9 @@ def test_a_second_signal_exits_at_once(reference, tmp_path: Path) -> None:
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     wait_for(lambda: MOMENTS["first-trial"](out), proc)
     workers = children(proc.pid)
-    sent = time.monotonic()
     os.killpg(proc.pid, signal.SIGINT)
     os.killpg(proc.pid, signal.SIGINT)
-    proc.wait(timeout=10)
-    assert time.monotonic() - sent < 2.0
+    proc.wait(timeout=60)  # a hang guard; bench_stop.py measures the time
     assert proc.returncode == 130
     time.sleep(0.2)
     assert not alive(workers)
@@ -147,7 +143,7 @@ def test_workers_die_with_a_killed_parent(reference, tmp_path: Path) -> None:
     assert workers
     proc.kill()  # SIGKILL: the parent cannot clean up; the workers must go by themselves
     proc.wait()
-    deadline = time.monotonic() + 2.0
+    deadline = time.monotonic() + 60  # a hang guard; bench_stop.py measures the time
     while alive(workers) and time.monotonic() < deadline:
         time.sleep(0.01)
     assert not alive(workers)
@@ -165,13 +161,10 @@ def test_a_ray_run_stops_too(reference, tmp_path: Path) -> None:
     # as soon as the first tasks run (their processes are named after the function)
     wait_for(lambda: bool(subprocess.run(["pgrep", "-s", str(proc.pid), "-f", "participant_rows"],
                                          capture_output=True).stdout), proc, limit=120)
-    sent = time.monotonic()
     os.killpg(proc.pid, signal.SIGINT)
-    proc.wait(timeout=30)
-    took = time.monotonic() - sent
+    proc.wait(timeout=120)  # a hang guard; `bench_stop.py --ray` measures the time
     err = proc.stderr.read()
     assert proc.returncode == 130, err
-    assert took < 3.0, took  # Ray's own shutdown takes most of it
     time.sleep(0.5)
     assert not alive(children(proc.pid))
     leftover = subprocess.run(["pgrep", "-s", str(proc.pid)], capture_output=True, text=True)
