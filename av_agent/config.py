@@ -56,9 +56,8 @@ class AgentConfig:
     gamma: discount; the paper's 0.9.
     hidden: width of each of the two hidden ReLU layers; the paper's 32.
     learning_rate: Adam step size (other Adam settings: torch defaults). The paper names no
-        optimiser; this library default is Adam's own 1e-3. The study runs at 5e-4 (its
-        `[agent] learning_rate`): there 1e-3 let the aware model fit noise in the music flag
-        and the mood-blind control came out significant (docs/agent.md, "Learning rate").
+        optimiser; the default is Adam's own 1e-3, for the library and the study alike (the
+        study's earlier 5e-4 was chosen by looking at the control's outcome: docs/agent.md).
     replay_trials: trials drawn, uniformly with replacement, for each training call; paper 20.
     iterations: gradient steps per training call (one call after every trial); paper 100.
     target: "q" = the paper's DQN update with the back-propagated reward as each

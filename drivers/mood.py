@@ -30,6 +30,7 @@ from drivers.base import BRAKE, CommandKind, DriverCommand, DriverView, Mood
 from drivers.params import parse_params
 from drivers.traits import (
     MIN_CRUISE,
+    V1_DEFAULTS,
     MoodParams,
     Traits,
     TrialTraits,
@@ -266,4 +267,13 @@ def make_mood_driver(params: Mapping[str, Any], rng: np.random.Generator) -> Moo
     Draws one participant's traits from the population in `MoodParams` using `rng`.
     """
     p = parse_params(MoodParams, params, driver="mood")
+    return MoodDriver(draw_traits(p, rng), p, mood_effect=True)
+
+
+def make_mood_v1_driver(params: Mapping[str, Any], rng: np.random.Generator) -> MoodDriver:
+    """The mood driver with its pre-calibration (v1) defaults, so that earlier runs reproduce.
+
+    Those defaults were chosen by looking at the study's outcome; use `mood` for new studies.
+    """
+    p = parse_params(MoodParams, {**V1_DEFAULTS, **dict(params or {})}, driver="mood-v1")
     return MoodDriver(draw_traits(p, rng), p, mood_effect=True)

@@ -11,8 +11,9 @@ Three layers, each drawn from its own generator so that nothing else can leak in
    music's shift and a little trial-to-trial noise. Exactly three standard normals are
    drawn per trial whatever the mood, so the mood cannot leak through the random stream.
 
-Mood shift for a participant with sensitivity s (0..1), k = +s under happy music, -s under
-sad music, k = 0 with the effect switched off (the `mood-blind` control):
+Mood shift for a participant with sensitivity s (0..1) under the dial m = `music_effect`:
+k = +m*s under happy music, -m*s under sad music, k = 0 with the effect switched off (the
+`mood-blind` control, which m = 0 equals exactly):
 
     cruise     = cruise_share * (1 + mood_speed_effect * k)
     gap        = accepted_gap * (1 - mood_gap_effect * k)
@@ -42,21 +43,21 @@ class MoodParams:
 
     # -- the population of participants (between-person spread) --
     cruise_share_mean: float = param(
-        0.72,
+        0.75,
         unit="x limit",
         low=0.1,
         high=0.96,
         doc="mean neutral-mood cruise speed, as a share of the lane's speed limit",
     )
     cruise_share_sd: float = param(
-        0.048, unit="x limit", low=0, high=0.3, doc="between-participant sd of the cruise share"
+        0.072, unit="x limit", low=0, high=0.3, doc="between-participant sd of the cruise share"
     )
     accel_mean: float = param(
         2.3, unit="m/s^2", low=0.3, high=6, doc="mean rate at which a driver raises its speed"
     )
     accel_sd: float = param(0.3, unit="m/s^2", low=0, high=3, doc="sd of the acceleration")
     gap_mean: float = param(
-        1.5,
+        2.0,
         unit="s",
         low=0,
         high=10,
@@ -80,25 +81,34 @@ class MoodParams:
     )
     reaction_delay_sd: float = param(0.15, unit="s", low=0, high=1, doc="sd of the delay")
     sensitivity_mean: float = param(
-        0.9, unit="1", low=0, high=1, doc="mean mood sensitivity (0: music has no effect)"
+        0.7, unit="1", low=0, high=1, doc="mean mood sensitivity (0: music has no effect)"
     )
     sensitivity_concentration: float = param(
-        1.5,
+        4.0,
         unit="1",
         low=0.5,
         high=1000,
         doc="Beta concentration of the sensitivity (small: more spread, more unaffected people)",
     )
-    # -- the mood effect, for a fully sensitive participant (s = 1) --
+    # -- the music's effect: one dial over all shifts, then each shift's size --
+    music_effect: float = param(
+        1.0,
+        unit="1",
+        low=0,
+        high=3,
+        doc="scales every music shift below: 0 is the mood-blind control exactly, 1 the "
+        "declared default (docs/drivers.md), 2 twice the shifts",
+    )
+    # -- the mood effect at music_effect = 1, for a fully sensitive participant (s = 1) --
     mood_speed_effect: float = param(
-        0.3,
+        0.16,
         unit="1",
         low=0,
         high=0.9,
         doc="relative cruise-speed change: happy x(1+e), sad x(1-e)",
     )
     mood_gap_effect: float = param(
-        0.9, unit="1", low=0, high=0.9, doc="relative accepted-gap change: sad x(1+e), happy x(1-e)"
+        0.6, unit="1", low=0, high=0.9, doc="relative accepted-gap change: sad x(1+e), happy x(1-e)"
     )
     mood_hesitation_effect: float = param(
         0.5, unit="1", low=0, high=0.9, doc="relative hesitation change: sad x(1+e), happy x(1-e)"
@@ -246,16 +256,23 @@ def shift(
     z: tuple[float, float, float] = (0.0, 0.0, 0.0),
 ) -> TrialTraits:
     """The traits in force under `mood`; `z` are the trial's three standard normals."""
-    k = mood_sign(mood) * traits.sensitivity if mood_effect else 0.0
     p = params
+    k = mood_sign(mood) * traits.sensitivity * p.music_effect if mood_effect else 0.0
     zs, zg, zh = (max(-3.0, min(3.0, v)) for v in z)
-    cruise = traits.cruise_share * (1.0 + p.mood_speed_effect * k) * (1.0 + p.trial_speed_cv * zs)
+    # a dial above 1 may not turn a time or a speed negative: each factor stays >= 0.05
+    cruise = (
+        traits.cruise_share
+        * max(0.05, 1.0 + p.mood_speed_effect * k)
+        * (1.0 + p.trial_speed_cv * zs)
+    )
     gap = (
-        traits.accepted_gap * (1.0 - p.mood_gap_effect * k) * _lognormal_factor(p.trial_gap_cv, zg)
+        traits.accepted_gap
+        * max(0.05, 1.0 - p.mood_gap_effect * k)
+        * _lognormal_factor(p.trial_gap_cv, zg)
     )
     hes = (
         traits.hesitation
-        * (1.0 - p.mood_hesitation_effect * k)
+        * max(0.05, 1.0 - p.mood_hesitation_effect * k)
         * _lognormal_factor(p.trial_hesitation_cv, zh)
     )
     return TrialTraits(min(MAX_CRUISE_SHARE, cruise), gap, hes)
@@ -282,3 +299,16 @@ def _lognormal_factor(cv: float, z: float) -> float:
         return 1.0
     sigma2 = math.log1p(cv * cv)
     return math.exp(math.sqrt(sigma2) * z - 0.5 * sigma2)
+
+
+V1_DEFAULTS: dict[str, float] = {
+    "cruise_share_mean": 0.72,
+    "cruise_share_sd": 0.048,
+    "gap_mean": 1.5,
+    "sensitivity_mean": 0.9,
+    "sensitivity_concentration": 1.5,
+    "mood_speed_effect": 0.3,
+    "mood_gap_effect": 0.9,
+}
+"""The `mood` driver's defaults up to moodcross 0.1 (driver `mood-v1`): chosen by looking at
+the study's outcome, kept only so that earlier runs reproduce (docs/drivers.md)."""

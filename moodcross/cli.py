@@ -4,6 +4,7 @@ mistake (each package's one error class) becomes one line on stderr and exit sta
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 from collections.abc import Sequence
@@ -122,6 +123,43 @@ def cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from tqdm import tqdm
+
+    from moodcross.calibrate import calibrate, report_lines, write_outputs
+    from moodcross.targets import load_targets
+
+    targets = load_targets(args.targets)
+    if args.seed is not None:
+        targets = dataclasses.replace(targets, seed=args.seed)
+    if args.evaluations is not None:
+        targets = dataclasses.replace(targets, evaluations=args.evaluations)
+    from moodcross.errors import MoodcrossError
+
+    out = Path(args.out)
+    if out.exists() and (not out.is_dir() or any(out.iterdir())):
+        raise MoodcrossError(f"{out}: exists and is not empty; give a new --out")
+    bar = tqdm(total=targets.evaluations, desc="calibrate", unit="eval", disable=args.quiet,
+               leave=False)
+
+    def progress(count: int, best: float) -> None:
+        bar.n = min(count, targets.evaluations)
+        bar.set_postfix(best=f"{best:.3g}", refresh=False)
+        bar.refresh()
+
+    result = calibrate(targets, progress=progress)
+    bar.close()
+    write_outputs(out, targets, result)
+    print("\n".join(report_lines(targets, result.achieved)))
+    for key, value in result.values.items():
+        print(f"  {key} = {value:.3f}")
+    print(f"{result.evaluations} evaluations; wrote {out}/network.toml, driver.toml, study.toml "
+          f"and calibration.json (run it: moodcross run --config {out}/study.toml)")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="moodcross",
@@ -134,6 +172,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--driver", help="human-driver plugin (see `moodcross drivers`)")
     run.add_argument("--driver-param", action="append", default=[], metavar="KEY=VALUE",
                      help="a driver parameter; repeatable")
+    run.add_argument("--driver-params", metavar="FILE",
+                     help="driver parameters from a TOML file ([driver.params], as written by "
+                     "`moodcross calibrate`); --driver-param overrides them")
     run.add_argument("--workers", type=int, help="worker processes (default: number of cores)")
     run.add_argument("--out", help="run directory (default: runs/<net>-<driver>-seed<N>)")
     run.add_argument("--resume", action="store_true", help="continue an interrupted run")
@@ -162,6 +203,14 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--out", default="comparison",
                          help="output directory (default: ./comparison)")
     compare.set_defaults(func=cmd_compare)
+
+    cal = sub.add_parser("calibrate", help="fit a world and a driver to declared targets")
+    cal.add_argument("targets", help="targets file (TOML), e.g. moodcross/paper_targets.toml")
+    cal.add_argument("--out", required=True, help="new directory for the calibrated files")
+    cal.add_argument("--seed", type=int, help="override the file's seed")
+    cal.add_argument("--evaluations", type=int, help="override the file's evaluation budget")
+    cal.add_argument("--quiet", action="store_true", help="no progress bar")
+    cal.set_defaults(func=cmd_calibrate)
 
     check = sub.add_parser("check-net", help="validate a network and show its crossing")
     check.add_argument("spec", nargs="?", default=None,

@@ -104,9 +104,19 @@ class DriverSettings:
     #: parameters for the driver's factory; pass a mapping, stored as sorted (key, value)
     #: pairs so the config stays frozen and hashable (read with dict(params))
     params: tuple[tuple[str, Scalar], ...] = ()
+    #: a TOML file of parameters ([driver.params], as `moodcross calibrate` writes): merged
+    #: under `params` when the config is loaded; "" for none
+    params_file: str = ""
+    #: where the parameters came from: shipped default, calibration, recording, hand-set
+    #: ("" is filled in: hand-set with params, else shipped default)
+    source: str = ""
 
     def __post_init__(self) -> None:
         _check(self, "driver.name", str)
+        if not isinstance(self.params_file, str):
+            _fail("driver.params_file", "a file path or \"\"", self.params_file)
+        if not isinstance(self.source, str):
+            _fail("driver.source", "a string", self.source)
         raw: Any = self.params
         try:
             pairs = dict(raw.items() if isinstance(raw, Mapping) else raw)
@@ -119,6 +129,8 @@ class DriverSettings:
                     isinstance(value, float) and not math.isfinite(value)):
                 _fail(f"driver.params.{key}", "a string, a finite number or a boolean", value)
         object.__setattr__(self, "params", tuple(sorted(pairs.items())))
+        if not self.source:
+            object.__setattr__(self, "source", "hand-set" if pairs else "shipped default")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -127,7 +139,7 @@ class AgentSettings:
 
     gamma: float = 0.9  # discount factor, (0, 1]; paper: "set to gamma = 0.9"
     hidden: int = 32  # units in each of the two hidden ReLU layers, >= 1; paper: 32
-    learning_rate: float = 5e-4  # Adam step, (0, 1]; not given in the paper (docs/agent.md)
+    learning_rate: float = 1e-3  # Adam step, (0, 1]; not in the paper: Adam's own default
     replay_trials: int = 20  # whole trials resampled after each trial, >= 1; paper: 20
     iterations: int = 100  # training iterations on them after each trial, >= 0; paper: 100
     #: regression target (docs/design.md): "q" fits Q(s_i, a_i) to the paper's DQN update
@@ -289,11 +301,52 @@ def config_from_data(data: dict[str, Any], *, source: str = "config.toml",
         # a config file and the networks beside it move together; the cwd is irrelevant
         spec = os.path.normpath(Path(base_dir).absolute() / spec)
         config = replace(config, network=replace(config.network, spec=spec))
+    if config.driver.params_file:
+        config = with_params_file(config, Path(config.driver.params_file), base_dir)
     if base_dir is not None and config.driver.params:
         params = resolve_driver_paths(config.driver.name, dict(config.driver.params), base_dir)
         config = replace(config, driver=replace(config.driver,
                                                       params=tuple(sorted(params.items()))))
     return config
+
+
+def read_params_file(path: Path) -> tuple[dict[str, Scalar], str]:
+    """The [driver.params] of a driver-parameter file and its [driver] source."""
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such driver-parameter file") from None
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise ConfigError(f"{path}: not a readable driver-parameter file: {exc}") from None
+    driver = data.get("driver")
+    if not isinstance(driver, dict) or not isinstance(driver.get("params", {}), dict):
+        raise ConfigError(f"{path}: a driver-parameter file needs a [driver.params] table")
+    source = driver.get("source", "")
+    return dict(driver.get("params", {})), source if isinstance(source, str) else ""
+
+
+def with_params_file(config: StudyConfig, path: Path, base_dir: Path | str | None = None
+                     ) -> StudyConfig:
+    """`config` with the parameters of `path` merged under its own (its own win)."""
+    if base_dir is not None and not path.is_absolute():
+        path = Path(base_dir) / path
+    path = path.expanduser().absolute()
+    params, source = read_params_file(path)
+    own = dict(config.driver.params)
+    merged = {**params, **own}
+    source = source or "file"
+    if any(params.get(k) != v for k, v in own.items()):
+        source = then_hand_set(source)
+    return replace(config, driver=replace(config.driver, params=tuple(sorted(merged.items())),
+                                          params_file=os.path.normpath(path),
+                                          source=source or config.driver.source or "file"))
+
+
+def then_hand_set(source: str) -> str:
+    """The source of parameters after some were set by hand on top."""
+    if source in ("", "shipped default", "hand-set") or source.endswith("then hand-set"):
+        return "hand-set" if source in ("", "shipped default", "hand-set") else source
+    return f"{source}, then hand-set"
 
 
 def looks_like_path(value: str) -> bool:
@@ -351,6 +404,7 @@ def apply_overrides(config: StudyConfig, **flat: Any) -> StudyConfig:
     if "params" in sections["driver"]:
         sections["driver"]["params"] = {**dict(config.driver.params),
                                         **dict(sections["driver"]["params"])}
+        sections["driver"]["source"] = then_hand_set(config.driver.source)
     for name, changes in sections.items():
         if changes:
             top[name] = replace(getattr(config, name), **changes)

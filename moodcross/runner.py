@@ -35,6 +35,7 @@ from moodcross.config import (
     load_config,
     looks_like_path,
     resolve_driver_paths,
+    with_params_file,
 )
 from moodcross.errors import MoodcrossError
 from moodcross.progress import Progress
@@ -301,6 +302,8 @@ def settings_from_cli(args) -> tuple[StudyConfig, RunSettings]:
         config = load_config(recorded)
     else:
         config = StudyConfig()
+    if getattr(args, "driver_params", None):
+        config = with_params_file(config, Path(args.driver_params), Path.cwd())
     params: dict[str, str] = {}
     for item in args.driver_param:
         key, sep, value = item.partition("=")

@@ -37,6 +37,16 @@ class VehicleSpec:
     length: float = 4.5  # m
     width: float = 1.8  # m
     max_speed: float = 16.0  # m/s
+    # arc of the front bumper at departure (m); None: one car length in, the route's start.
+    # On its route's first lane; calibration moves it so the two cars meet on any network.
+    start: float | None = None
+    # arc at which the car has "reached the end of the screen" (m) and leaves the trial;
+    # None: the end of its route
+    finish: float | None = None
+
+    @property
+    def depart_arc(self) -> float:
+        return self.length if self.start is None else self.start
 
 
 @dataclass(frozen=True, slots=True)
@@ -72,10 +82,18 @@ class NetworkSpec:
         """The AV's decision points as arcs: start, half-way to the intersection point, and
         the intersection point (the stop line, or earlier where a BRAKE from FAST still stops
         before the conflict zone: sumo_net.timing)."""
-        start = self.av.length
+        start = self.av.depart_arc
         inter = timing.intersection_point(self.av_zone, self.av_stopline, self.fast_speed,
                                           self.av.decel, self.step_length)
         return start, (start + inter) / 2.0, inter
+
+    @property
+    def av_finish_arc(self) -> float:
+        return self.av.finish if self.av.finish is not None else self.av_path.length
+
+    @property
+    def human_finish_arc(self) -> float:
+        return self.human.finish if self.human.finish is not None else self.human_path.length
 
     def brake_stop(self, arc: float, speed: float) -> float:
         """Furthest arc the AV's front reaches when it BRAKEs at `arc` going `speed`."""
@@ -133,6 +151,12 @@ class NetworkSpec:
             f"human route  {','.join(self.human.route)}: {self.human_path.length:.1f} m, "
             f"conflict at {self.human_conflict:.1f} m, limit "
             f"{min(self.human_path.speeds):.2f} m/s",
+            *(f"{label:<13}departs at {car.depart_arc - conflict:+.1f} m, done at "
+              f"{end - conflict:+.1f} m (front, to the conflict point): {end - car.depart_arc:.1f}"
+              " m to drive"
+              for label, car, conflict, end in (
+                  ("AV trial", self.av, self.av_conflict, self.av_finish_arc),
+                  ("human trial", self.human, self.human_conflict, self.human_finish_arc))),
             "decisions    (position along the AV route; BRAKE: furthest front position "
             "relative to the conflict point)",
             *points,
@@ -149,7 +173,7 @@ class NetworkSpec:
 
 _TOP_KEYS = {"net", "routes", "step_length", "max_trial_time", "timeout_penalty", "fast_speed",
              "slow_speed",
-             "av", "human"}
+             "av", "human", "calibration"}
 _VEHICLE_KEYS = {f.name for f in fields(VehicleSpec)}
 
 
@@ -193,11 +217,33 @@ def load_network(
     return _build(path, raw)
 
 
+def network_table(source: str | Path) -> tuple[Path, dict[str, Any]]:
+    """A spec's file and its raw TOML table (a shipped name or a spec .toml), to change and
+    rebuild with `spec_from_table` (calibration does)."""
+    path = Path(source)
+    if path.suffix == "" and not {"/", os.sep} & set(str(source)):
+        path = NETWORKS_DIR / str(source) / f"{source}.toml"
+    if path.name.endswith(".net.xml") or not path.is_file():
+        raise NetworkError(f"{path}: give a shipped network name or a spec .toml "
+                           "(a bare .net.xml has no routes: write a spec for it)")
+    try:
+        return path, tomllib.loads(path.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError, OSError) as exc:
+        raise NetworkError(f"{path}: not a readable spec: {exc}") from None
+
+
+def spec_from_table(path: Path, raw: Mapping[str, Any]) -> NetworkSpec:
+    """Build and check a spec from a raw table; relative files are taken beside `path`."""
+    return _build(path, raw)
+
+
 def _build(path: Path, raw: Mapping[str, Any]) -> NetworkSpec:
     where = path.name
     _refuse_unknown(where, raw, _TOP_KEYS, "")
     if "net" not in raw:
         raise NetworkError(f"{where}: missing key 'net' (the .net.xml file)")
+    if not isinstance(raw.get("calibration", {}), Mapping):
+        raise NetworkError(f"{where}: 'calibration' must be a table (where the spec came from)")
     net_file = (path.parent / str(raw["net"])).resolve()
     route_file = (path.parent / str(raw["routes"])).resolve() if raw.get("routes") else None
     for f in (net_file, route_file):
@@ -222,9 +268,24 @@ def _build(path: Path, raw: Mapping[str, Any]) -> NetworkSpec:
                            "the junction")
     av_path = route_path(where, net, "av", av.route)
     human_path = route_path(where, net, "human", human.route)
+    for which, car, path_ in (("av", av, av_path), ("human", human, human_path)):
+        first = path_.offsets[1] if len(path_.offsets) > 1 else path_.length
+        if car.depart_arc > first:
+            raise NetworkError(f"{where}: '{which}.start' {car.depart_arc:g} m lies past the "
+                               f"route's first lane ({first:.1f} m): a car departs on it")
     geo = conflict_geometry(where, net, av_path, human_path)
+    for which, car, path_, conflict, other in (
+            ("av", av, av_path, geo["av_conflict"], human),
+            ("human", human, human_path, geo["human_conflict"], av)):
+        past = conflict + car.length + other.width / 2.0  # clear of the other's path
+        if car.finish is not None and not past <= car.finish <= path_.length:
+            raise NetworkError(f"{where}: '{which}.finish' must lie between where the car has "
+                               f"cleared the crossing ({past:.1f} m) and its route's end "
+                               f"({path_.length:.1f} m) (got {car.finish:g})")
+    drive = [(car.finish if car.finish is not None else path_.length) - car.depart_arc
+             + car.length for car, path_ in ((av, av_path), (human, human_path))]
     derived = timing.derived_max_trial_time(
-        av_length=av_path.length, human_length=human_path.length, slow=slow, fast=fast,
+        av_length=drive[0], human_length=drive[1], slow=slow, fast=fast,
         av_accel=av.accel, av_decel=av.decel, human_limit=min(min(human_path.speeds),
                                                               human.max_speed),
         human_accel=human.accel)
@@ -292,7 +353,10 @@ def _vehicle(where: str, raw: Mapping[str, Any], which: str) -> VehicleSpec:
     values = {k: _number(where, table, k, getattr(default, k), low=0.1, high=100.0,
                          prefix=f"{which}.")
               for k in ("accel", "decel", "length", "width", "max_speed")}
-    return VehicleSpec(route=tuple(route), **values)
+    start, finish = (_number(where, table, key, 0.0, low=values["length"], high=1e5,
+                             prefix=f"{which}.") if key in table else None
+                     for key in ("start", "finish"))
+    return VehicleSpec(route=tuple(route), start=start, finish=finish, **values)
 
 
 def _check_xml(path: Path) -> None:

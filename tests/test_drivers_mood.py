@@ -48,8 +48,9 @@ def test_population_varies_and_stays_in_physical_ranges():
     ts = [draw_traits(P, np.random.default_rng(s)) for s in range(300)]
     cruise = np.array([t.cruise_share for t in ts]) * LIMIT
     sens = np.array([t.sensitivity for t in ts])
-    assert 11.5 < cruise.mean() < 13.5 and cruise.std() > 0.6
-    assert cruise.min() > 0 and cruise.max() <= 16
+    mean, sd = P.cruise_share_mean * LIMIT, P.cruise_share_sd * LIMIT
+    assert abs(cruise.mean() - mean) < 0.3 * sd + 0.1 and cruise.std() > 0.7 * sd
+    assert cruise.min() > 0 and cruise.max() <= 0.96 * LIMIT + 1e-9
     assert all(t.accel > 0 and t.accepted_gap > 0 and t.hesitation > 0 for t in ts)
     assert all(0 <= s <= 1 for s in sens)
     assert (sens < 0.35).mean() > 0.03, "some people should be barely affected by music"
@@ -68,9 +69,11 @@ def test_sad_cruises_slower_waits_for_larger_gaps_and_hesitates_longer(seed):
 def test_default_mood_effect_size_for_a_fully_sensitive_person():
     t = person().traits
     happy, sad = shift(t, P, Mood.HAPPY), shift(t, P, Mood.SAD)
-    assert 0.40 <= 1 - sad.cruise_share / happy.cruise_share <= 0.50
-    assert sad.accepted_gap / happy.accepted_gap >= 3
-    assert sad.hesitation / happy.hesitation >= 2.5
+    # the documented sizes at music_effect = 1 for s = 1: speed x(1 -/+ 0.16), gap and
+    # hesitation x(1 +/- 0.6) and x(1 +/- 0.5)
+    assert sad.cruise_share / happy.cruise_share == pytest.approx(0.84 / 1.16)
+    assert sad.accepted_gap / happy.accepted_gap == pytest.approx(1.6 / 0.4)
+    assert sad.hesitation / happy.hesitation == pytest.approx(1.5 / 0.5)
 
 
 def test_an_insensitive_person_is_not_moved_by_music():

@@ -151,8 +151,8 @@ class PlayWindow:
         """A frame: the cars where `snap` has them (None: at their start), then the panel."""
         pg, spec, screen = self.pg, self.spec, self.screen
         screen.blit(self.background, (0, 0))
-        av_arc: float | None = spec.av.length
-        human_arc: float | None = spec.human.length
+        av_arc: float | None = spec.av.depart_arc
+        human_arc: float | None = spec.human.depart_arc
         if snap is not None:
             av_arc = None if snap.av_done else snap.av_pos + spec.av_conflict
             human_arc = None if snap.human_done else snap.human_pos + spec.human_conflict
