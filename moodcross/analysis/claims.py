@@ -10,6 +10,10 @@ from __future__ import annotations
 
 from typing import Any
 
+from moodcross.analysis import claims_more as more
+from moodcross.analysis.load import MOODS
+from moodcross.analysis.music import THRESHOLDS, by_music
+
 REPRODUCED, NOT_REPRODUCED, NOT_TESTABLE = "reproduced", "not reproduced", "not testable here"
 EARLY_BRAKE_MAX = 0.01
 
@@ -82,6 +86,7 @@ PAPER: dict[int, list[tuple[str, str]]] = {  # (where in the paper, verbatim wor
             "the combination of action [...] music condition for the first two decision points",
         )
     ],
+    **more.PAPER_MORE,
 }
 
 #: The order every rule applies (docs/report.md): data missing -> not testable here; claimed
@@ -90,8 +95,10 @@ PAPER: dict[int, list[tuple[str, str]]] = {  # (where in the paper, verbatim wor
 ORDER = (
     "Every rule is applied in this order: (a) not testable here if a group the rule compares "
     "is missing or too small; (b) not reproduced if the claimed direction does not hold in the "
-    "means or shares; (c) not testable here if the direction holds but a needed test cannot be "
-    "computed (e.g. no variance); (d) otherwise reproduced iff the p-value conditions hold."
+    "means or shares, over both moods or, for claims 1-4 and 8 (the aware model's advantage), "
+    "under either music alone; (c) not testable here if the direction holds but a needed test "
+    "cannot be computed (e.g. no variance); (d) otherwise reproduced iff the p-value "
+    "conditions hold."
 )
 
 RULES = {
@@ -102,14 +109,15 @@ RULES = {
     ),
     2: (
         "data: unaware and aware completed trials under both moods; direction: gain[sad] - "
-        "gain[happy] > 0 (gain = unaware mean - aware mean); reproduced iff the OLS interaction "
-        "term has two-sided p < 0.05"
+        "gain[happy] > 0 and gain > 0 under each music (gain = unaware mean - aware mean); "
+        "reproduced iff the OLS interaction term and, under each music, Welch t and "
+        "Mann-Whitney U of unaware vs aware have two-sided p < 0.01 (Fig. 4's caption)"
     ),
     3: (
         "data: unaware and aware completed trials under both moods; direction: aware - unaware "
         "mean speed > 0 over both moods and diff[sad] - diff[happy] > 0 (diff = aware - "
-        "unaware); reproduced iff Welch p < 0.05 and Mann-Whitney p < 0.05 for the overall "
-        "speed difference and the OLS interaction term has p < 0.05"
+        "unaware); reproduced iff Welch p < 0.001 and Mann-Whitney p < 0.001 for the overall "
+        "speed difference and the OLS interaction term has p < 0.001 (Fig. 5's caption)"
     ),
     4: (
         "data: both learned models have decisions; direction: over all their decisions the aware "
@@ -118,7 +126,9 @@ RULES = {
     ),
     5: (
         "data: both learned models have decisions at points start and mid; reproduced iff for "
-        f"each the BRAKE share there is <= {EARLY_BRAKE_MAX:.0%}"
+        f"each the BRAKE share there is <= {EARLY_BRAKE_MAX:.0%} (decisions pooled: one "
+        "participant who brakes often can decide it; the participant-level rule counts "
+        "participants)"
     ),
     6: (
         "data: both learned models have trials; reproduced iff the aware crash rate is not "
@@ -128,9 +138,11 @@ RULES = {
     7: (
         "data: both learned models have decisions at points start and mid under both moods; "
         "reproduced iff none of the 4 model x action chi-square tests (points start, mid x "
-        "happy, sad music) has p < 0.05 (a table in which both models took one and the same "
-        "action shows no difference)"
+        "happy, sad music) has a Holm-adjusted p < 0.05 (a table in which both models took "
+        "one and the same action shows no difference; power: the smallest Cohen's w each "
+        "test finds with power 0.8 at alpha 0.05 / 4)"
     ),
+    **more.RULES_MORE,
 }
 
 CLAIMS = {
@@ -141,6 +153,7 @@ CLAIMS = {
     5: "no BRAKE at decision points 1-2 after learning",
     6: "crash rate not higher for the aware model",
     7: "no action differences between the models at decision points 1-2, within each music",
+    **more.CLAIMS_MORE,
 }
 
 FIGURES = {
@@ -151,6 +164,7 @@ FIGURES = {
     5: None,
     6: "fig8_crash_rates.png",
     7: "fig9_early_actions.png",
+    **more.FIGURES_MORE,
 }
 
 
@@ -212,11 +226,17 @@ def _claim2(s: dict[str, Any]) -> tuple[str, str]:
     gains = (m["happy"]["gain"], m["sad"]["gain"])
     data = None not in gains
     direction = data and gains[1] - gains[0] > 0
+    per_mood = [m[mood][t] for mood in MOODS for t in ("welch_t", "mann_whitney_u")]
+    largest = max((t["p_value"] for t in per_mood if t["p_value"] is not None), default=None)
     text = (
         f"gain (unaware - aware) happy {_num(gains[0], '+.2f')} s, sad {_num(gains[1], '+.2f')} "
-        f"s; interaction {_num(inter['estimate'], '+.3f')} s, p = {_p(inter['p_value'])}"
+        f"s (largest per-music p = {_p(largest)}); interaction {_num(inter['estimate'], '+.3f')}"
+        f" s, p = {_p(inter['p_value'])}"
     )
-    return _decide(data, direction, inter["testable"], _p_below(inter, 0.05)), text
+    tests = [inter, *per_mood]
+    alpha = THRESHOLDS[2]
+    return _decide(data, direction, all(t["testable"] for t in tests),
+                   all(_p_below(t, alpha) for t in tests)), text
 
 
 def _claim3(s: dict[str, Any]) -> tuple[str, str]:
@@ -233,7 +253,8 @@ def _claim3(s: dict[str, Any]) -> tuple[str, str]:
         f"p = {_p(inter['p_value'])}"
     )
     testable = w["testable"] and u["testable"] and inter["testable"]
-    significant = _p_below(w, 0.05) and _p_below(u, 0.05) and _p_below(inter, 0.05)
+    alpha = THRESHOLDS[3]
+    significant = _p_below(w, alpha) and _p_below(u, alpha) and _p_below(inter, alpha)
     return _decide(data, direction, testable, significant), text
 
 
@@ -285,24 +306,49 @@ def _claim7(s: dict[str, Any]) -> tuple[str, str]:
         for p, m in tests
         for model in ("unaware", "aware")
     )
-    significant = [k for k, t in tests.items() if _p_below(t, 0.05)]
+    fam, power = more.claim7_family(s)
     text = "; ".join(f"{p}/{m} p = {_p(t['p_value'])}" for (p, m), t in tests.items())
-    return _decide(data, True, True, data and not significant), "model x action: " + text
+    text += (f"; {len(fam['rejected'])} of 4 with Holm p < 0.05 (smallest "
+             f"{_p(fam['smallest_adjusted_p'])}); {power}")
+    return _decide(data, True, True, data and not fam["rejected"]), "model x action: " + text
+
+
+def _claim8(s: dict[str, Any]) -> tuple[str, str]:
+    (data, direction, testable, significant), text = more.claim8(s, by_music(s, 8, "pooled"))
+    return _decide(data, direction, testable, significant), text
+
+
+def _claim9(s: dict[str, Any]) -> tuple[str, str]:
+    data, none, text, _ = more.claim9(s)
+    return _decide(data, True, True, none), text
+
+
+def with_music(verdict: str, music: dict[str, Any] | None) -> str:
+    """Step (b) of ORDER under each music: a claimed advantage must point the claimed way
+    under happy and under sad music alone (a mood without data: not testable)."""
+    if music is None or verdict != REPRODUCED:
+        return verdict
+    if any(music[m]["direction"] == "none" for m in MOODS):
+        return NOT_TESTABLE
+    return REPRODUCED if music["holds_under_each"] else NOT_REPRODUCED
 
 
 def claims(stats: dict[str, Any]) -> list[dict[str, Any]]:
     """One row per paper finding: id, claim, paper quote, figure, this run's numbers, and two
-    verdicts: the paper's pooled analysis and the participant-level one."""
+    verdicts: the participant-level one (the main one) and the paper's pooled analysis; for
+    the claims about the aware model's advantage, the direction under each music."""
     # imported here: the participant-level rules use this module's helpers
     from moodcross.analysis.participant_claims import DECIDERS as PARTICIPANT
     from moodcross.analysis.participant_claims import RULES_PARTICIPANT
 
     deciders = {1: _claim1, 2: _claim2, 3: _claim3, 4: _claim4, 5: _claim5, 6: _claim6,
-                7: _claim7}
+                7: _claim7, 8: _claim8, 9: _claim9}
     rows = []
     for i, decide in deciders.items():
         verdict, observed = decide(stats)
         verdict_p, observed_p = PARTICIPANT[i](stats)
+        music, music_p = by_music(stats, i, "pooled"), by_music(stats, i, "participant")
+        verdict, verdict_p = with_music(verdict, music), with_music(verdict_p, music_p)
         paper = [{"where": where, "quote": quote} for where, quote in PAPER[i]]
         rows.append(
             {
@@ -310,12 +356,17 @@ def claims(stats: dict[str, Any]) -> list[dict[str, Any]]:
                 "claim": CLAIMS[i],
                 "paper": paper,
                 "figure": FIGURES[i],
-                "observed": observed,
-                "verdict": verdict,
-                "rule": RULES[i],
-                "observed_participant": observed_p,
+                "alpha": THRESHOLDS[i],
                 "verdict_participant": verdict_p,
+                "observed_participant": observed_p,
                 "rule_participant": RULES_PARTICIPANT[i],
+                "by_music_participant": music_p,
+                "verdict_detail_participant": music_p["summary"] if music_p else "",
+                "verdict": verdict,
+                "observed": observed,
+                "rule": RULES[i],
+                "by_music": music,
+                "verdict_detail": music["summary"] if music else "",
             }
         )
     return rows

@@ -8,8 +8,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from moodcross.analysis.claims import ORDER, format_p
 from moodcross.analysis.claims import format_num as fn
+from moodcross.analysis.claims import format_p
 from moodcross.analysis.style import ACTIONS, FIGURE_FILES, LABELS, MODELS, MOODS, PHASES
 
 
@@ -51,48 +51,6 @@ def desc_cell(d: dict[str, Any]) -> str:
 
 def figure(key: str, alt: str) -> str:
     return f"![{alt}]({FIGURE_FILES[key]})"
-
-
-def _claims(s: dict[str, Any]) -> str:
-    rows = []
-    for c in s["claims"]:
-        quote = "; ".join(f'"{q["quote"]}" ({q["where"]})' for q in c["paper"])
-        fig = f"[{c['figure']}]({c['figure']})" if c["figure"] else "table: BRAKE at points 1-2"
-        rows.append(
-            [
-                str(c["id"]),
-                c["claim"],
-                quote,
-                f"{c['observed']} ({fig})",
-                f"**{c['verdict']}**",
-                c["observed_participant"],
-                f"**{c['verdict_participant']}**",
-            ]
-        )
-    rules = "\n".join(f"{c['id']}. {c['rule']}" for c in s["claims"])
-    rules_p = "\n".join(f"{c['id']}. {c['rule_participant']}" for c in s["claims"])
-    header = ["#", "claim", "paper's statement", "this run, pooled (as the paper)",
-              "verdict, pooled", "this run, per participant", "verdict, participant level"]
-    return (
-        table(header, rows)
-        + "\n\n"
-        + TRUST
-        + "\n\nVerdict rules (fixed in advance; they read only the statistics). "
-        + ORDER
-        + "\n\nPooled (the paper's analysis: trials pooled over participants, unpaired):\n\n"
-        + rules
-        + "\n\nParticipant level (one difference per participant, paired; mixed models with "
-        "a random intercept per participant):\n\n"
-        + rules_p
-    )
-
-
-TRUST = (
-    "Which verdict to trust: the participant-level one. The pooled tests treat every trial as "
-    "an independent observation although the trials are nested in participants, each of whom "
-    "met both models; their p-values are therefore too small, the more so the more trials a "
-    "participant gives. The pooled column is kept because it is what the paper reported."
-)
 
 
 def _run(s: dict[str, Any]) -> str:
@@ -324,6 +282,7 @@ READING = (
 def render(s: dict[str, Any]) -> str:
     """The whole report.md."""
     # imported here: that module builds on this one's helpers
+    from moodcross.analysis.markdown_how import claims_section, how_section
     from moodcross.analysis.markdown_participant import drift_text, render_participant
 
     parts = [
@@ -332,9 +291,11 @@ def render(s: dict[str, Any]) -> str:
         "described in the project's docs/report.md. All numbers are also in `stats.json`.",
         "## Run",
         _run(s),
+        "## How this run was made",
+        how_section(s),
         READING,
         "## Claims of the paper",
-        _claims(s),
+        claims_section(s),
         "## AV completion time by phase (Fig. 3)",
         figure("fig3", "completion time by phase"),
         "Completion time = trial start to the AV reaching its route end; crashed and unfinished "

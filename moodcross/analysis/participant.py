@@ -134,6 +134,10 @@ def actions(decisions: pd.DataFrame, trials: pd.DataFrame) -> dict[str, Any]:
                         "participants_over_1pct": int((rates > 0.01).sum())}
     return {
         "all_points": out,
+        # the per-music directions of claim 4 and the intersection point of claim 8 (Fig. 7)
+        "all_points_by_mood": {m: _action_tests(dec[dec["mood"] == m]) for m in MOODS},
+        "stopline": {m: _action_tests(dec[(dec["point"] == "stopline") & (dec["mood"] == m)])
+                     for m in MOODS},
         "early_points": {
             p: {m: _action_tests(dec[(dec["point"] == p) & (dec["mood"] == m)]) for m in MOODS}
             for p in EARLY_POINTS
@@ -151,7 +155,24 @@ def crashes(trials: pd.DataFrame) -> dict[str, Any]:
         "rates": {m: mean_ci(table[m] if m in table else []) for m in LEARNED},
         "aware_minus_unaware": {"summary": mean_ci(diffs), **paired(diffs)},
         "aware_higher_one_sided": paired(diffs, "greater"),
+        "family": crash_family(trials),
     }
+
+
+def crash_family(trials: pd.DataFrame) -> dict[str, Any]:
+    """Claim 9's tests (Fig. 8: crash rates about the same in every phase and music): per
+    participant crash rate, each pair of phases (a - b) and sad - happy within each phase."""
+    rows = trials.assign(crashed=trials["crashed"].astype(float))
+    by_phase = _pivot(rows, "crashed", ["phase"])
+    by_mood = _pivot(rows, "crashed", ["phase", "mood"])
+    out: dict[str, Any] = {}
+    for a, b in PHASE_PAIRS:
+        d = _diff(by_phase, a, b)
+        out[f"{a}_vs_{b}"] = {"summary": mean_ci(d), **paired(d)}
+    for phase in PHASES:
+        d = _diff(by_mood, (phase, "sad"), (phase, "happy"))
+        out[f"{phase}_sad_vs_happy"] = {"summary": mean_ci(d), **paired(d)}
+    return out
 
 
 def power(gain: dict[str, Any]) -> dict[str, Any]:

@@ -3,8 +3,8 @@
 Same verdicts and the same order of checks as the pooled rules (`claims.ORDER`), fixed in
 advance and reading only `stats["participant_level"]`: one difference per participant, paired
 t and Wilcoxon signed-rank tests, the mixed models for completion time and speed. Thresholds
-are p < 0.05 throughout: the pooled rule 1's p < 0.001 copies the paper's "p << 0.001" for
-its pooled tests, which has no participant-level counterpart.
+are the pooled rules' (`music.THRESHOLDS`: the paper's captions where they state one, else
+0.05), so a claim is held to the same bar at both levels.
 """
 
 from __future__ import annotations
@@ -12,11 +12,16 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
+from moodcross.analysis import claims_more as more
 from moodcross.analysis.claims import EARLY_BRAKE_MAX, _decide, _p_below, _pct
 from moodcross.analysis.claims import format_num as _num
 from moodcross.analysis.claims import format_p as _p
+from moodcross.analysis.multiple import upper_bound
+from moodcross.analysis.music import THRESHOLDS, by_music
 
-ALPHA = 0.05
+#: claim 5: the share of participants allowed above EARLY_BRAKE_MAX (at least one, so that
+#: one participant alone never decides the claim)
+EARLY_BRAKE_PARTICIPANTS = 0.10
 PHASE_PAIRS = ("explore_vs_unaware", "explore_vs_aware", "unaware_vs_aware")
 
 RULES_PARTICIPANT = {
@@ -24,14 +29,15 @@ RULES_PARTICIPANT = {
         "data: >= 2 participants with completed trials in all three phases; direction: the "
         "mean over participants of their mean completion time is explore > unaware > aware; "
         "reproduced iff the paired t-test and the Wilcoxon signed-rank test of each of the 3 "
-        "phase pairs and the mixed model's unaware - aware term all have p < 0.05"
+        "phase pairs and the mixed model's unaware - aware term all have p < 0.001"
     ),
     2: (
         "data: >= 2 participants with unaware and aware completed trials under both moods; "
         "direction: the mixed model's interaction estimate and the mean per-participant "
-        "gain[sad] - gain[happy] are > 0; reproduced iff that interaction term and the paired "
-        "t-test and the Wilcoxon test of the per-participant gain[sad] - gain[happy] all have "
-        "p < 0.05"
+        "gain[sad] - gain[happy] are > 0 and the mean per-participant gain is > 0 under each "
+        "music; reproduced iff that interaction term, the paired t-test and the Wilcoxon test "
+        "of the per-participant gain[sad] - gain[happy] and, under each music, the same two "
+        "tests of the per-participant gain all have p < 0.01"
     ),
     3: (
         "data: as for 2; direction: the mean per-participant speed difference (aware - unaware) "
@@ -39,7 +45,7 @@ RULES_PARTICIPANT = {
         "diff[sad] - diff[happy] are > 0; reproduced "
         "iff the paired t-test and the Wilcoxon test of the per-participant speed differences, "
         "the same two tests of the per-participant diff[sad] - diff[happy] and the mixed "
-        "model's interaction term all have p < 0.05"
+        "model's interaction term all have p < 0.001"
     ),
     4: (
         "data: >= 2 participants with decisions of both learned models; direction: the mean "
@@ -47,8 +53,11 @@ RULES_PARTICIPANT = {
         "and BRAKE; reproduced iff the paired t-test of each of the three has p < 0.05"
     ),
     5: (
-        "data: both learned models have decisions at points start and mid; reproduced iff no "
-        f"participant's BRAKE share there exceeds {EARLY_BRAKE_MAX:.0%}, for either model"
+        "data: both learned models have decisions at points start and mid; reproduced iff, "
+        "for each model, the participants whose BRAKE share there exceeds "
+        f"{EARLY_BRAKE_MAX:.0%} are at most {EARLY_BRAKE_PARTICIPANTS:.0%} of the participants "
+        "(at least 1 allowed, so one participant cannot carry the claim); precision: the "
+        "one-sided 95% Clopper-Pearson upper bound of the share of such participants"
     ),
     6: (
         "data: >= 1 participant with trials of both learned models; reproduced iff the "
@@ -59,9 +68,11 @@ RULES_PARTICIPANT = {
     7: (
         "data: both learned models have decisions at points start and mid under both moods; "
         "reproduced iff none of the 12 paired t-tests of per-participant share differences "
-        "(3 actions x points start, mid x happy, sad music) has p < 0.05 (an action in which "
-        "no participant's shares differ shows no difference)"
+        "(3 actions x points start, mid x happy, sad music) has a Holm-adjusted p < 0.05 (an "
+        "action in which no participant's shares differ shows no difference; power: the "
+        "smallest |dz| each test finds with power 0.8 at alpha 0.05 / 12)"
     ),
+    **more.RULES_MORE_PARTICIPANT,
 }
 
 
@@ -84,7 +95,8 @@ def _claim1(s: dict[str, Any]) -> tuple[str, str]:
         f"model unaware - aware {_num(lmm['estimate'], '+.2f')} s, p = {_p(lmm['p_value'])}"
     )
     testable = all(t["testable"] for t in tests) and lmm["testable"]
-    significant = all(_p_below(t, ALPHA) for t in tests) and _p_below(lmm, ALPHA)
+    alpha = THRESHOLDS[1]
+    significant = all(_p_below(t, alpha) for t in tests) and _p_below(lmm, alpha)
     return _decide(data, direction, testable, significant), text
 
 
@@ -109,9 +121,10 @@ def _claim2(s: dict[str, Any]) -> tuple[str, str]:
     # A random intercept leaves each person's own model effect unmodelled (its variance is
     # often estimated at 0, and the model is then pooled OLS), so the per-participant
     # differences, the design's unit of replication, must agree too (as in rule 1).
-    tests = (inter, diff["paired_t"], diff["wilcoxon"])
+    per_mood = [c["by_mood"][m][t] for m in ("happy", "sad") for t in ("paired_t", "wilcoxon")]
+    tests = (inter, diff["paired_t"], diff["wilcoxon"], *per_mood)
     return _decide(data, direction, all(t["testable"] for t in tests),
-                   all(_p_below(t, ALPHA) for t in tests)), text
+                   all(_p_below(t, THRESHOLDS[2]) for t in tests)), text
 
 
 def _claim3(s: dict[str, Any]) -> tuple[str, str]:
@@ -130,7 +143,7 @@ def _claim3(s: dict[str, Any]) -> tuple[str, str]:
     )
     tests = (d["paired_t"], d["wilcoxon"], inter, mood_diff["paired_t"], mood_diff["wilcoxon"])
     return _decide(data, direction, all(t["testable"] for t in tests),
-                   all(_p_below(t, ALPHA) for t in tests)), text
+                   all(_p_below(t, THRESHOLDS[3]) for t in tests)), text
 
 
 def _claim4(s: dict[str, Any]) -> tuple[str, str]:
@@ -147,7 +160,7 @@ def _claim4(s: dict[str, Any]) -> tuple[str, str]:
     ]
     tests = [a[x]["paired_t"] for x in want]
     verdict = _decide(data, direction, all(t["testable"] for t in tests),
-                      all(_p_below(t, ALPHA) for t in tests))
+                      all(_p_below(t, THRESHOLDS[4]) for t in tests))
     return verdict, "aware - unaware share per participant: " + ", ".join(parts)
 
 
@@ -155,13 +168,22 @@ def _claim5(s: dict[str, Any]) -> tuple[str, str]:
     e = s["participant_level"]["actions"]["early_brake"]
     models = ("unaware", "aware")
     data = all(e[m]["participants"] > 0 for m in models)
-    passed = data and all(e[m]["max_share"] <= EARLY_BRAKE_MAX for m in models)
-    text = "; ".join(
-        f"{m}: {e[m]['participants_over_1pct']} of {e[m]['participants']} participants above "
-        f"1%, largest {_pct(e[m]['max_share'])}"
-        for m in models
-    )
+    allowed = {m: early_brake_allowed(e[m]["participants"]) for m in models}
+    passed = data and all(e[m]["participants_over_1pct"] <= allowed[m] for m in models)
+    parts = []
+    for m in models:
+        bound = upper_bound(e[m]["participants_over_1pct"], e[m]["participants"])
+        parts.append(
+            f"{m}: {e[m]['participants_over_1pct']} of {e[m]['participants']} participants above"
+            f" 1% (allowed {allowed[m]}; 95% upper bound of that share {_pct(bound)}), largest "
+            f"{_pct(e[m]['max_share'])}")
+    text = "; ".join(parts)
     return _decide(data, True, True, passed), "BRAKE at start/mid: " + text
+
+
+def early_brake_allowed(participants: int) -> int:
+    """Participants who may brake at points 1-2 under claim 5's participant rule."""
+    return max(1, int(EARLY_BRAKE_PARTICIPANTS * participants))
 
 
 def _claim6(s: dict[str, Any]) -> tuple[str, str]:
@@ -170,7 +192,7 @@ def _claim6(s: dict[str, Any]) -> tuple[str, str]:
     summary = c["aware_minus_unaware"]["summary"]
     data = int(summary["n"]) >= 1
     if one["testable"]:
-        passed = not _p_below(one, ALPHA)
+        passed = not _p_below(one, THRESHOLDS[6])
     else:  # every difference the same (e.g. no crashes at all): not higher iff it is <= 0
         passed = data and summary["mean"] is not None and summary["mean"] <= 0
     text = (
@@ -193,13 +215,27 @@ def _claim7(s: dict[str, Any]) -> tuple[str, str]:
         for p in ("start", "mid") for m in ("happy", "sad") for x in ("SLOW", "FAST", "BRAKE")
     }
     data = all(_n(t) >= 1 for t in tests.values())
-    significant = [k for k, t in tests.items() if _p_below(t, ALPHA)]
+    fam, power = more.claim7_participant_family(s)
+    significant = fam["rejected"]
     smallest = min((t["p_value"] for t in tests.values() if t["p_value"] is not None),
                    default=None)
-    text = (f"{len(significant)} of 12 paired tests with p < 0.05 (smallest p = {_p(smallest)})"
-            + (": " + ", ".join("/".join(k) for k in significant) if significant else ""))
+    text = (f"{len(significant)} of 12 paired tests with Holm p < 0.05 (smallest unadjusted p "
+            f"= {_p(smallest)}, adjusted {_p(fam['smallest_adjusted_p'])})"
+            + (": " + ", ".join(significant) if significant else "") + f"; {power}")
     return _decide(data, True, True, data and not significant), text
 
 
+def _claim8(s: dict[str, Any]) -> tuple[str, str]:
+    (data, direction, testable, significant), text = more.claim8_participant(
+        s, by_music(s, 8, "participant"))
+    return _decide(data, direction, testable, significant), text
+
+
+def _claim9(s: dict[str, Any]) -> tuple[str, str]:
+    data, none, text, _ = more.claim9_participant(s)
+    return _decide(data, True, True, none), text
+
+
 DECIDERS: dict[int, Callable[[dict[str, Any]], tuple[str, str]]] = {
-    1: _claim1, 2: _claim2, 3: _claim3, 4: _claim4, 5: _claim5, 6: _claim6, 7: _claim7}
+    1: _claim1, 2: _claim2, 3: _claim3, 4: _claim4, 5: _claim5, 6: _claim6, 7: _claim7,
+    8: _claim8, 9: _claim9}

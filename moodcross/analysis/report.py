@@ -25,7 +25,7 @@ from moodcross.analysis.study import analyse, summary_table
 
 __all__ = ["STATS_KEYS", "ReportError", "build_stats", "summary_table", "write_report"]
 
-SCHEMA = "moodcross-report/2"
+SCHEMA = "moodcross-report/3"
 
 #: The top-level keys of stats.json, in order (documented in docs/report.md).
 STATS_KEYS = (
@@ -44,6 +44,9 @@ STATS_KEYS = (
     "robustness",
     "learning_curve",
     "participant_level",
+    "human_effect",
+    "session",
+    "provenance",
     "claims",
     "figures",
 )

@@ -180,6 +180,12 @@ def crashes(trials: pd.DataFrame) -> dict[str, Any]:
             for m in MOODS
         },
         "phases_chi2": chi_square(table, list(PHASES), ["crashed", "not crashed"]).to_dict(),
+        # claim 9 (Fig. 8 split by music): sad vs happy within each phase (a = sad)
+        "mood_by_phase": {
+            p: fisher(by_pm[p]["sad"]["k"], by_pm[p]["sad"]["n"], by_pm[p]["happy"]["k"],
+                      by_pm[p]["happy"]["n"]).to_dict()
+            for p in PHASES
+        },
     }
 
 
@@ -241,6 +247,7 @@ def run_summary(run: RunData) -> dict[str, Any]:
 def analyse(run: RunData) -> dict[str, Any]:
     """All statistics of the report (everything in stats.json except `claims` and `figures`)."""
     from moodcross.analysis.participant import participant_level  # it builds on this module
+    from moodcross.analysis.provenance import human_effect, provenance, session_length
 
     trials, decisions = run.trials, run.decisions
     phases = phase_tests(trials)
@@ -261,6 +268,9 @@ def analyse(run: RunData) -> dict[str, Any]:
         "robustness": robustness(trials, run.seed),
         "learning_curve": learning_curve(trials),
         "participant_level": participant_level(run),
+        "human_effect": human_effect(trials),
+        "session": session_length(trials, decisions),
+        "provenance": provenance(run),
     }
 
 
