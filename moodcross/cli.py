@@ -117,7 +117,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
     from moodcross.analysis.compare import write_comparison
 
-    out = write_comparison([Path(d) for d in args.run_dirs], Path(args.out))
+    out = write_comparison([Path(d) for d in args.run_dirs], Path(args.out), echo=print)
     print(f"comparison written to {out / 'comparison.md'}")
     return 0
 

@@ -2,7 +2,9 @@
 
 For each run directory: its statistics (`report.build_stats`, from the records alone) reduced to
 one row: the configuration keys that differ between the runs (the axes), both verdicts of
-every claim and the key figures. Written to OUT/: `comparison.csv`, `comparison.md` and one
+every claim (participant level first), the direction under each music of the claims about the
+aware model's advantage, the human-side music effect the run measured, and the key figures.
+Written to OUT/: `comparison.csv`, `comparison.md` and one
 figure per axis of the core effect, the participant-level gain with its 95% CI.
 """
 
@@ -10,7 +12,7 @@ from __future__ import annotations
 
 import csv
 import tomllib
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -27,7 +29,13 @@ FIGURE_COLUMNS = (
     "gain_participant_s", "gain_ci_low_s", "gain_ci_high_s", "gain_paired_p",
     "interaction_s", "interaction_p", "interaction_lmm_s", "interaction_lmm_p",
     "crash_unaware", "crash_aware", "brake_start_unaware", "brake_start_aware",
+    "gain_participant_happy_s", "gain_participant_sad_s",
+    "human_time_effect_s", "human_time_effect_p", "human_speed_effect_ms",
+    "human_speed_effect_p",
 )
+MUSIC_SHORT = {"reproduced": "R", "same direction, not significant": "=",
+               "reversed": "REV", "reversed, not significant": "rev",
+               "mixed directions": "mix", "not testable": "n/t"}
 VERDICT_SHORT = {"reproduced": "yes", "not reproduced": "no", "not testable here": "n/t"}
 
 
@@ -68,6 +76,8 @@ def row_of(name: str, config: dict[str, Any], axes: list[str], s: dict[str, Any]
     lmm = s["participant_level"]["completion"]["interaction"]
     crashes = s["crashes"]["by_phase"]
     start = s["early_actions"]["start"]["pooled_shares"]
+    by_mood = s["participant_level"]["completion"]["by_mood"]
+    human = s["human_effect"]
     row: dict[str, Any] = {"run": name} | {a: config.get(a) for a in axes}
     row |= {
         "participants": s["run"]["participants"],
@@ -87,10 +97,21 @@ def row_of(name: str, config: dict[str, Any], axes: list[str], s: dict[str, Any]
         "crash_aware": crashes["aware"]["rate"],
         "brake_start_unaware": start["unaware"]["BRAKE"],
         "brake_start_aware": start["aware"]["BRAKE"],
+        "gain_participant_happy_s": by_mood["happy"]["summary"]["mean"],
+        "gain_participant_sad_s": by_mood["sad"]["summary"]["mean"],
+        "human_time_effect_s": human["time"]["mean_difference"],
+        "human_time_effect_p": human["time"]["paired_p"],
+        "human_speed_effect_ms": human["speed"]["mean_difference"],
+        "human_speed_effect_p": human["speed"]["paired_p"],
     }
     for c in s["claims"]:
-        row[f"claim{c['id']}_pooled"] = c["verdict"]
         row[f"claim{c['id']}_participant"] = c["verdict_participant"]
+        row[f"claim{c['id']}_pooled"] = c["verdict"]
+    for c in s["claims"]:  # after the verdicts, so readers of claimN_* by prefix stay simple
+        if c["by_music_participant"]:
+            for level, key in (("participant", "by_music_participant"), ("pooled", "by_music")):
+                for m in ("happy", "sad"):
+                    row[f"music{c['id']}_{level}_{m}"] = c[key][m]["status"]
     return row
 
 
@@ -118,7 +139,7 @@ def compare_rows(run_dirs: list[Path], reports_for: Sequence[Path] = ()) -> tupl
 def _cell(key: str, x: Any) -> str:
     if x is None:
         return "n/a"
-    if key.endswith("_p"):
+    if key.endswith("_p") or key.endswith("_p_value"):
         return format_p(x)
     if key.startswith(("crash_", "brake_")):
         return f"{100 * x:.1f}%"
@@ -127,30 +148,91 @@ def _cell(key: str, x: Any) -> str:
     return VERDICT_SHORT.get(str(x), _value(x))
 
 
+def _claim_ids(r: dict[str, Any]) -> list[int]:
+    return sorted(int(k[5:].split("_")[0]) for k in r if k.startswith("claim")
+                  and k.endswith("_pooled"))
+
+
+def _verdicts(r: dict[str, Any], level: str) -> str:
+    return " ".join(VERDICT_SHORT[r[f"claim{i}_{level}"]] for i in _claim_ids(r))
+
+
+def _music(r: dict[str, Any], level: str) -> str:
+    """e.g. "1 =/R 2 =/R 3 rev/R": per claim the status under happy / under sad."""
+    parts = []
+    for i in _claim_ids(r):
+        if f"music{i}_{level}_happy" in r:
+            parts.append(f"{i} {MUSIC_SHORT[r[f'music{i}_{level}_happy']]}/"
+                         f"{MUSIC_SHORT[r[f'music{i}_{level}_sad']]}")
+    return " ".join(parts)
+
+
+def _shown(axes: list[str]) -> list[str]:
+    """The figure columns of the tables; an axis (e.g. `participants`) is not shown twice."""
+    hidden = {"gain_ci_low_s", "gain_ci_high_s", *axes}
+    return [c for c in FIGURE_COLUMNS if c not in hidden]
+
+
+def _cells(axes: list[str], r: dict[str, Any]) -> list[str]:
+    gain = (f"{_cell('gain', r['gain_participant_s'])} [{_cell('gain', r['gain_ci_low_s'])}"
+            f", {_cell('gain', r['gain_ci_high_s'])}]")
+    cells = [r["run"], *(_value(r[a]) for a in axes)]
+    cells += [gain if c == "gain_participant_s" else _cell(c, r[c]) for c in _shown(axes)]
+    return [*cells, _verdicts(r, "participant"), _music(r, "participant"),
+            _verdicts(r, "pooled"), _music(r, "pooled")]
+
+
+def _header(axes: list[str], rows: list[dict[str, Any]]) -> list[str]:
+    n = len(_claim_ids(rows[0])) if rows else 0
+    return ["run", *axes, *_shown(axes), f"claims 1-{n}, participant level",
+            "under each music (happy/sad), participant level",
+            f"claims 1-{n}, trials pooled (paper's method)", "under each music, pooled"]
+
+
+MUSIC_LEGEND = ("Under each music, per claim about the aware model's advantage (1-4, 8): its "
+                "status under happy / under sad music: R reproduced, = same direction but not "
+                "significant, REV reversed (significant), rev reversed (not significant), mix "
+                "mixed directions, n/t not testable.")
+
+
 def markdown(axes: list[str], rows: list[dict[str, Any]]) -> str:
-    figures = [c for c in FIGURE_COLUMNS if c != "gain_ci_low_s" and c != "gain_ci_high_s"]
-    header = ["run", *axes, *figures, "claims 1-7, pooled", "claims 1-7, participant level"]
+    header = _header(axes, rows)
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join(" --- " for _ in header) + "|"]
-    for r in rows:
-        claims = sorted(k for k in r if k.startswith("claim"))
-        pooled = " ".join(VERDICT_SHORT[r[k]] for k in claims if k.endswith("_pooled"))
-        part = " ".join(VERDICT_SHORT[r[k]] for k in claims if k.endswith("_participant"))
-        gain = (f"{_cell('gain', r['gain_participant_s'])} [{_cell('gain', r['gain_ci_low_s'])}"
-                f", {_cell('gain', r['gain_ci_high_s'])}]")
-        cells = [r["run"], *(_value(r[a]) for a in axes)]
-        cells += [gain if c == "gain_participant_s" else _cell(c, r[c]) for c in figures]
-        lines.append("| " + " | ".join([*cells, pooled, part]) + " |")
+    lines += ["| " + " | ".join(_cells(axes, r)) + " |" for r in rows]
     return (
         "# moodcross comparison\n\n"
         f"{len(rows)} runs; axes (config keys that differ): {', '.join(axes) or 'none'}.\n\n"
         + "\n".join(lines)
         + "\n\nTimes in s, means of completed trials; gain = unaware - aware; "
-        "`gain_participant_s` is the mean per-participant gain [95% CI]; `interaction` = "
-        "gain[sad] - gain[happy] (pooled OLS, and mixed model `_lmm`); crash rates over all "
-        "trials of the phase; BRAKE share at decision point 1. Verdicts per claim 1-7 (see "
-        "each run's report.md): yes = reproduced, no = not reproduced, n/t = not testable "
-        "here. All columns, unrounded: comparison.csv.\n"
+        "`gain_participant_s` is the mean per-participant gain [95% CI], `_happy_s` / `_sad_s` "
+        "the same under each music; `interaction` = gain[sad] - gain[happy] (pooled OLS, and "
+        "mixed model `_lmm`); crash rates over all trials of the phase; BRAKE share at "
+        "decision point 1; `human_*_effect` = the human's sad - happy crossing time (s) and "
+        "mean speed (m/s) in the exploration phase, per participant, paired p. Verdicts per "
+        "claim (see each run's report.md), participant level first: yes = reproduced, no = "
+        "not reproduced, n/t = not testable here. " + MUSIC_LEGEND
+        + " All columns, unrounded: comparison.csv.\n"
     )
+
+
+def terminal_table(axes: list[str], rows: list[dict[str, Any]]) -> str:
+    """The comparison's main columns as aligned plain text, for `moodcross compare`."""
+    keep = ["run", *axes, "gain per participant [95% CI]", "paired p",
+            "gain happy / sad (s)", "claims, participant", "by music, participant",
+            "claims, pooled"]
+    table = [keep]
+    for r in rows:
+        gain = (f"{_cell('gain', r['gain_participant_s'])} [{_cell('gain', r['gain_ci_low_s'])}"
+                f", {_cell('gain', r['gain_ci_high_s'])}]")
+        table.append([r["run"], *(_value(r[a]) for a in axes), gain,
+                      _cell("gain_paired_p", r["gain_paired_p"]),
+                      f"{_cell('gain', r['gain_participant_happy_s'])} / "
+                      f"{_cell('gain', r['gain_participant_sad_s'])}",
+                      _verdicts(r, "participant"), _music(r, "participant"),
+                      _verdicts(r, "pooled")])
+    widths = [max(len(str(line[i])) for line in table) for i in range(len(keep))]
+    return "\n".join("  ".join(str(c).ljust(w) for c, w in zip(line, widths, strict=True))
+                     .rstrip() for line in table)
 
 
 def gain_figure(axis: str, axes: list[str], rows: list[dict[str, Any]]) -> Figure:
@@ -182,15 +264,18 @@ def gain_figure(axis: str, axes: list[str], rows: list[dict[str, Any]]) -> Figur
     ax.set_ylabel("gain = unaware - aware (s), per participant")
     ax.set_title(f"Gain of the music-aware model by {axis}\n(mean of per-participant gains, "
                  "95% CI)", fontsize=10)
-    if any(groups):
-        ax.legend(fontsize=7, loc="best")
+    if any(groups):  # outside the axes: a legend inside can cover an error bar
+        fig.legend(fontsize=7, loc="outside right upper")
     return fig
 
 
-def write_comparison(run_dirs: Sequence[Path], out: Path, reports_for: Sequence[Path] = ()
-                     ) -> Path:
-    """Compare the runs into `out` (comparison.csv, comparison.md, gain_by_<axis>.png)."""
+def write_comparison(run_dirs: Sequence[Path], out: Path, reports_for: Sequence[Path] = (),
+                     echo: Callable[[str], None] | None = None) -> Path:
+    """Compare the runs into `out` (comparison.csv, comparison.md, gain_by_<axis>.png);
+    `echo`, if given, receives the plain-text table (`terminal_table`)."""
     axes, rows = compare_rows(list(run_dirs), list(reports_for))
+    if echo is not None:
+        echo(terminal_table(axes, rows))
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     columns = list(rows[0])
