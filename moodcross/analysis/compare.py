@@ -35,7 +35,7 @@ FIGURE_COLUMNS = (
 )
 MUSIC_SHORT = {"reproduced": "R", "same direction, not significant": "=",
                "reversed": "REV", "reversed, not significant": "rev",
-               "mixed directions": "mix", "not testable": "n/t"}
+               "mixed directions": "mix", "not testable": "-"}
 VERDICT_SHORT = {"reproduced": "yes", "not reproduced": "no", "not testable here": "n/t"}
 
 
@@ -192,7 +192,7 @@ def _header(axes: list[str], rows: list[dict[str, Any]]) -> list[str]:
 MUSIC_LEGEND = ("Under each music, per claim about the aware model's advantage (1-4, 8): its "
                 "status under happy / under sad music: R reproduced, = same direction but not "
                 "significant, REV reversed (significant), rev reversed (not significant), mix "
-                "mixed directions, n/t not testable.")
+                "mixed directions, - not testable.")
 
 
 def markdown(axes: list[str], rows: list[dict[str, Any]]) -> str:

@@ -1,0 +1,209 @@
+"""Regenerate every results table of README.md and docs/ from run directories, or check them.
+
+    python scripts/docs_tables.py            # make the runs (runs/docs/...), rewrite the tables
+    python scripts/docs_tables.py --check         # exit 1 naming each table that differs
+    python scripts/docs_tables.py --runs DIR      # run directories under DIR (made if missing)
+    python scripts/docs_tables.py --small         # tiny runs (2 participants, 4 blocks): tests
+
+A table lives in a doc between `<!-- table:NAME -->` and `<!-- /table:NAME -->`; everything
+between the markers is this script's output, so the docs' numbers cannot drift from the code.
+`RECIPE` says which runs feed which table and which columns it shows: change it there.
+A run directory that already holds a finished run (trials.csv and a manifest with status
+finished) is reused, never rerun; delete it to remake it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import subprocess
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:  # run as a script from anywhere
+    sys.path.insert(0, str(ROOT))
+
+from moodcross.analysis.claims import format_num as fn  # noqa: E402
+from moodcross.analysis.claims import format_p as fp  # noqa: E402
+from moodcross.analysis.compare import MUSIC_SHORT  # noqa: E402
+from moodcross.analysis.load import load_run  # noqa: E402
+from moodcross.analysis.report import build_stats  # noqa: E402
+
+# -- the recipe: which `moodcross run` arguments make which table's rows ----------------------
+#: table name -> docs it appears in, its columns (keys of COLUMNS) and its rows: (row label,
+#: run directory name, `moodcross run` arguments, config overrides written to a config file).
+RECIPE: dict[str, dict[str, Any]] = {
+    "defaults": {
+        "docs": ["README.md"],
+        "columns": ["unaware", "aware", "welch_p", "mwu_p", "cohens_d", "gain_happy_sad",
+                    "gain_participant", "claims", "music", "human_time"],
+        "rows": [
+            ("seed 0", "mood-seed0", ["--seed", "0"], {}),
+            ("seed 1", "mood-seed1", ["--seed", "1"], {}),
+            ("seed 2", "mood-seed2", ["--seed", "2"], {}),
+            ("control, seed 0", "blind-seed0", ["--seed", "0", "--driver", "mood-blind"], {}),
+            ("control, seed 1", "blind-seed1", ["--seed", "1", "--driver", "mood-blind"], {}),
+            ("control, seed 2", "blind-seed2", ["--seed", "2", "--driver", "mood-blind"], {}),
+        ],
+    },
+}
+#: --small: the settings that make each run a few seconds long (tests of this script)
+SMALL = {"participants": 2, "blocks": 4, "trials_per_block": 3, "explore_blocks": 2,
+         "agent": {"iterations": 5}}
+
+
+def _gain(s: dict[str, Any]) -> str:
+    g = s["participant_level"]["completion"]["difference"]
+    m = g["summary"]
+    return (f"{fn(m['mean'], '+.2f')} [{fn(m['ci_low'], '+.2f')}, {fn(m['ci_high'], '+.2f')}] s, "
+            f"{fp(g['paired_t']['p_value'])}")
+
+
+LETTER = {"reproduced": "R", "not reproduced": "n", "not testable here": "t"}
+
+
+def _claims(s: dict[str, Any]) -> str:
+    part = "".join(LETTER[c["verdict_participant"]] for c in s["claims"])
+    return f"{part} / {''.join(LETTER[c['verdict']] for c in s['claims'])}"
+
+
+def _music(s: dict[str, Any]) -> str:
+    return " ".join(f"{c['id']} {MUSIC_SHORT[c['by_music_participant']['happy']['status']]}/"
+                    f"{MUSIC_SHORT[c['by_music_participant']['sad']['status']]}"
+                    for c in s["claims"] if c["by_music_participant"])
+
+
+def _human(s: dict[str, Any]) -> str:
+    t = s["human_effect"]["time"]
+    return f"{fn(t['mean_difference'], '+.2f')} s (dz {fn(t['cohens_dz'], '+.2f')})"
+
+
+def _by_phase(phase: str) -> Callable[[dict[str, Any]], str]:
+    return lambda s: f"{fn(s['completion_time']['by_phase'][phase]['mean'])} s"
+
+
+#: column key -> (header, value of one run's stats)
+COLUMNS: dict[str, tuple[str, Callable[[dict[str, Any]], str]]] = {
+    "unaware": ("unaware", _by_phase("unaware")),
+    "aware": ("aware", _by_phase("aware")),
+    "welch_p": ("Welch p", lambda s: fp(s["phase_tests"]["unaware_vs_aware"]["welch_t"]
+                                        ["p_value"])),
+    "mwu_p": ("MWU p", lambda s: fp(s["phase_tests"]["unaware_vs_aware"]["mann_whitney_u"]
+                                    ["p_value"])),
+    "cohens_d": ("Cohen's d", lambda s: fn(s["phase_tests"]["unaware_vs_aware"]["welch_t"]
+                                           ["effect_size"])),
+    "gain_happy_sad": ("gain happy / sad", lambda s: (
+        f"{fn(s['mood_tests']['happy']['gain'], '+.2f')} / "
+        f"{fn(s['mood_tests']['sad']['gain'], '+.2f')} s")),
+    "gain_participant": ("per-participant gain [95% CI], paired t p", _gain),
+    "claims": ("claims 1-9, participant level / pooled (R reproduced, n not, t not testable)",
+               _claims),
+    "music": ("claims 1-4, 8 under happy/sad music, participant level", _music),
+    "human_time": ("human sad - happy crossing time (explore)", _human),
+}
+
+
+def _toml(table: dict[str, Any]) -> str:
+    lines, tables = [], []
+    for key, value in table.items():
+        if isinstance(value, dict):
+            tables.append(f"[{key}]\n" + "".join(f"{k} = {json.dumps(v)}\n"
+                                                   for k, v in value.items()))
+        else:
+            lines.append(f"{key} = {json.dumps(value)}\n")
+    return "".join(lines) + "\n".join(tables)
+
+
+def _finished(run_dir: Path) -> bool:
+    try:
+        manifest = json.loads((run_dir / "manifest.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return False
+    return manifest.get("status") == "finished" and (run_dir / "trials.csv").is_file()
+
+
+def make_run(runs: Path, name: str, args: list[str], overrides: dict[str, Any],
+             small: bool) -> Path:
+    """The run directory `runs/name`, made with `moodcross run` unless it is finished."""
+    run_dir = runs / name
+    if _finished(run_dir):
+        return run_dir
+    settings = (SMALL | {"agent": SMALL["agent"] | overrides.get("agent", {})}) if small else {}
+    settings |= {k: v for k, v in overrides.items() if k != "agent" or not small}
+    command = [sys.executable, "-c", "import sys; from moodcross.cli import main; "
+               "sys.exit(main())", "run", *args, "--out", str(run_dir),
+               "--quiet", "--no-report", "--force"]
+    if settings:
+        runs.mkdir(parents=True, exist_ok=True)
+        config = runs / f"{name}.toml"
+        config.write_text(_toml(settings), encoding="utf-8")
+        command += ["--config", str(config)]
+    subprocess.run(command, check=True, cwd=ROOT)
+    return run_dir
+
+
+def render(name: str, runs: Path, small: bool) -> str:
+    """Table `name` as markdown, from its recipe's runs."""
+    recipe = RECIPE[name]
+    header = ["run", *(COLUMNS[c][0] for c in recipe["columns"])]
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join(" --- " for _ in header) + "|"]
+    for label, run_name, args, overrides in recipe["rows"]:
+        stats = build_stats(load_run(make_run(runs, run_name, args, overrides, small)))
+        cells = [label, *(COLUMNS[c][1](stats) for c in recipe["columns"])]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _pattern(name: str) -> re.Pattern[str]:
+    return re.compile(rf"(<!-- table:{re.escape(name)} -->\n)(.*?)(\n<!-- /table:"
+                      rf"{re.escape(name)} -->)", re.S)
+
+
+def run(docs_root: Path, runs: Path, check: bool, small: bool) -> list[str]:
+    """Rewrite (or, with check, compare) every table; the problems found, one line each."""
+    problems = []
+    for name, recipe in RECIPE.items():
+        table = render(name, runs, small)
+        for doc in recipe["docs"]:
+            path = docs_root / doc
+            text = path.read_text(encoding="utf-8")
+            found = _pattern(name).search(text)
+            if found is None:
+                problems.append(f"{doc}: no markers <!-- table:{name} --> ... "
+                                f"<!-- /table:{name} -->")
+                continue
+            if found.group(2) == table:
+                continue
+            if check:
+                problems.append(f"{doc}: table '{name}' differs from what the code produces "
+                                f"(regenerate: python scripts/docs_tables.py)")
+            else:
+                path.write_text(text[:found.start(2)] + table + text[found.end(2):],
+                                encoding="utf-8")
+    return problems
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--check", action="store_true", help="compare, do not write")
+    parser.add_argument("--runs", type=Path, default=ROOT / "runs" / "docs",
+                        help="run directories (made if missing; default runs/docs)")
+    parser.add_argument("--docs", type=Path, default=ROOT,
+                        help="folder holding README.md and docs/ (default: the checkout)")
+    parser.add_argument("--small", action="store_true", help="tiny runs, for tests")
+    args = parser.parse_args(argv)
+    problems = run(args.docs, args.runs, args.check, args.small)
+    for line in problems:
+        print(f"docs_tables: {line}", file=sys.stderr)
+    if not problems:
+        print("docs_tables: every table matches the code" if args.check
+              else "docs_tables: tables written")
+    return 1 if problems else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
