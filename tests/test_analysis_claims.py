@@ -31,15 +31,17 @@ def _stats(tmp: Path, **kw) -> dict:
     return analyse(load_run(write_synthetic_run(tmp, **kw)))
 
 
-# Effects strong enough that every claim reproduces for any seed tried (0-7), so the test checks
-# the rules, not the luck of one seed; the aware model also crashes less (the paper's trend).
-PLANTED = SynthEffects(gain_sad_s=3.0, crash_aware=0.02)
+# Effects strong enough that every claim reproduces, also under each music at the captions'
+# thresholds (12 participants: below 11 a Wilcoxon test cannot reach p < 0.001); the aware
+# model also crashes less (the paper's trend), and exploration crashes more (claim 9 fails).
+PLANTED = SynthEffects(gain_happy_s=1.5, gain_sad_s=4.0, stopline_brake_shift=0.2,
+                       crash_aware=0.02)
 
 
 @pytest.fixture(scope="module")
 def planted(tmp_path_factory) -> dict:
     return _stats(
-        tmp_path_factory.mktemp("planted") / "run", participants=10, seed=2, effects=PLANTED
+        tmp_path_factory.mktemp("planted") / "run", participants=12, seed=2, effects=PLANTED
     )
 
 
@@ -53,7 +55,7 @@ def participant_verdicts(stats: dict) -> dict[int, str]:
 
 def test_one_row_per_claim_with_quote_rule_and_verdict(planted):
     rows = claims(planted)
-    assert [r["id"] for r in rows] == [1, 2, 3, 4, 5, 6, 7]
+    assert [r["id"] for r in rows] == list(range(1, 10))
     for r in rows:
         assert r["verdict"] in (REPRODUCED, NOT_REPRODUCED, NOT_TESTABLE)
         assert r["verdict_participant"] in (REPRODUCED, NOT_REPRODUCED, NOT_TESTABLE)
@@ -63,8 +65,8 @@ def test_one_row_per_claim_with_quote_rule_and_verdict(planted):
 
 def test_planted_effects_reproduce_every_claim(planted):
     # the synthetic aware model takes more FAST at points 1-2, so claim 7 (no difference
-    # there) fails at both levels, as it should
-    expected = dict.fromkeys(range(1, 7), REPRODUCED) | {7: NOT_REPRODUCED}
+    # there) fails at both levels, as it should; exploration crashes twice as often (claim 9)
+    expected = dict.fromkeys(range(1, 9), REPRODUCED) | {7: NOT_REPRODUCED, 9: NOT_REPRODUCED}
     assert verdicts(planted) == expected
     assert participant_verdicts(planted) == expected
 
@@ -97,8 +99,8 @@ def test_exploration_only_run_is_not_testable(tmp_path):
     trials[trials["phase"] == "explore"].to_csv(run_dir / "trials.csv", index=False)
     decisions[decisions["model"] == "random"].to_csv(run_dir / "decisions.csv", index=False)
     stats = analyse(load_run(run_dir))
-    assert verdicts(stats) == dict.fromkeys(range(1, 8), NOT_TESTABLE)
-    assert participant_verdicts(stats) == dict.fromkeys(range(1, 8), NOT_TESTABLE)
+    assert verdicts(stats) == dict.fromkeys(range(1, 10), NOT_TESTABLE)
+    assert participant_verdicts(stats) == dict.fromkeys(range(1, 10), NOT_TESTABLE)
 
 
 def test_claim1_needs_every_p_below_0001(planted):
@@ -117,12 +119,14 @@ def test_claim2_and_3_need_direction_and_significant_interaction(planted):
     s["speed"]["interaction"]["p_value"] = 0.05
     v = verdicts(s)
     assert v[2] == NOT_REPRODUCED and v[3] == NOT_REPRODUCED
-    s["speed"]["interaction"]["p_value"] = 0.049
+    s["speed"]["interaction"]["p_value"] = 0.0011  # Fig. 5's caption: p << 0.001
+    assert verdicts(s)[3] == NOT_REPRODUCED
+    s["speed"]["interaction"]["p_value"] = 0.00099
     assert verdicts(s)[3] == REPRODUCED
     s["speed"]["overall"]["mann_whitney_u"]["p_value"] = 0.2
     assert verdicts(s)[3] == NOT_REPRODUCED
     s = copy.deepcopy(planted)
-    s["mood_tests"]["interaction"]["p_value"] = 0.051
+    s["mood_tests"]["interaction"]["p_value"] = 0.011  # Fig. 4's caption: p < 0.01
     assert verdicts(s)[2] == NOT_REPRODUCED
 
 

@@ -159,8 +159,12 @@ def test_participant_rule_2_needs_the_per_participant_tests_beside_the_mixed_mod
     completion = stats["participant_level"]["completion"]
     completion["interaction"].update(estimate=1.5, p_value=1e-7, testable=True)
     verdicts = {}
-    for p in (0.3, 0.01):
+    for mood in ("happy", "sad"):  # a gain under each music, as Fig. 4's p < 0.01 asks
+        completion["by_mood"][mood]["summary"]["mean"] = 1.0
+        for test in ("paired_t", "wilcoxon"):
+            completion["by_mood"][mood][test].update(p_value=0.001, testable=True)
+    for p in (0.3, 0.009):
         for test in ("paired_t", "wilcoxon"):
             completion["mood_difference"][test].update(p_value=p, testable=True)
         verdicts[p] = next(c for c in claims(stats) if c["id"] == 2)["verdict_participant"]
-    assert verdicts == {0.3: "not reproduced", 0.01: "reproduced"}
+    assert verdicts == {0.3: "not reproduced", 0.009: "reproduced"}

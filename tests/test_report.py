@@ -70,7 +70,7 @@ def test_every_figure_is_a_valid_nonempty_png(report_dir):
 def test_stats_json_has_documented_keys_and_is_strict_json(report_dir):
     stats = _strict_json(report_dir / "stats.json")
     assert tuple(stats) == STATS_KEYS
-    assert stats["schema"] == "moodcross-report/2"
+    assert stats["schema"] == "moodcross-report/3"
     assert stats["figures"] == FIGURE_FILES
     assert stats["run"]["participants"] == 6 and stats["run"]["n_trials"] == 6 * 192
 

@@ -27,6 +27,9 @@ class SynthEffects:
     gain_sad_s: float = 2.0  # unaware - aware mean time under sad music
     fast_shift: float = 0.15  # aware: extra share of FAST at start/mid (sad: x1.5)
     stopline_brake_shift: float = 0.12
+    #: if set, the aware model's extra BRAKE share at the intersection under happy music (a
+    #: negative value reverses claim 8 under happy music only)
+    stopline_brake_shift_happy: float | None = None
     crash_explore: float = 0.06
     crash_unaware: float = 0.03
     crash_aware: float = 0.03
@@ -128,7 +131,10 @@ def _policy(fx: SynthEffects, phase: str, mood: str, point: str) -> list[float]:
         fast = 0.35 + (fx.fast_shift * (1.5 if mood == "sad" else 1.0) if phase == "aware" else 0.0)
         return [1.0 - fast, fast, 0.0]
     if point == "stopline":
-        brake = 0.20 + (fx.stopline_brake_shift if phase == "aware" else 0.0)
+        shift = fx.stopline_brake_shift
+        if mood == "happy" and fx.stopline_brake_shift_happy is not None:
+            shift = fx.stopline_brake_shift_happy
+        brake = 0.20 + (shift if phase == "aware" else 0.0)
         fast = 0.30 + (fx.fast_shift if phase == "aware" else 0.0)
         return [1.0 - brake - fast, fast, brake]
     return [0.5, 0.5, 0.0]  # after_brake
