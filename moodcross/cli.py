@@ -42,13 +42,52 @@ def study_flags(parser: argparse.ArgumentParser,
     parser.add_argument("--av-route", type=_edges, help="AV edges (with a bare .net.xml)")
     parser.add_argument("--human-route", type=_edges,
                         help="human edges (with a bare .net.xml)")
+    parser.add_argument("--junction", help="pick both routes to cross at this junction ID "
+                        "(instead of --av-route/--human-route; check-net NET lists them)")
+
+
+def network_overrides(args: argparse.Namespace) -> dict[str, object]:
+    """`apply_overrides` keywords for the route flags: routes and a junction exclude each
+    other, so a flag of one kind clears the other kind set in a config file."""
+    av = tuple(args.av_route) if args.av_route else None
+    human = tuple(args.human_route) if args.human_route else None
+    junction = args.junction
+    if junction is not None and av is None and human is None:
+        av = human = ()
+    elif junction is None and (av is not None or human is not None):
+        junction = ""
+    return {"network_av_route": av, "network_human_route": human,
+            "network_junction": junction}
 
 
 def cmd_check_net(args: argparse.Namespace) -> int:
-    from sumo_net.spec import load_network
+    from pathlib import Path
 
-    spec = load_network(args.spec, av_route=args.av_route, human_route=args.human_route)
+    from sumo_net.spec import junctions, load_network
+
+    source = args.spec
+    bare = source is not None and Path(source).name.endswith(".net.xml")
+    if bare and not Path(source).exists():
+        raise NetworkError(f"{source}: file not found")
+    if bare and args.junction is None and not args.av_route and not args.human_route:
+        return _list_junctions(source, junctions(source))
+    spec = load_network(source, av_route=args.av_route, human_route=args.human_route,
+                        junction=args.junction)
     print(spec.describe())
+    return 0
+
+
+def _list_junctions(source: str, found: list) -> int:  # type: ignore[type-arg]
+    if not found:
+        raise NetworkError(f"{source}: no junction has two car movements on crossing "
+                           "approaches that make a usable crossing; give --av-route and "
+                           "--human-route (docs/networks.md)")
+    print(f"{source}: {len(found)} junction(s) with a crossing pair (moodcross check-net "
+          f"{source} --junction J shows one; run --net {source} --junction J uses it)")
+    width = max(len(j) for j, _ in found)
+    for junction, spec in found:
+        print(f"  {junction:<{width}}  {spec.junction_type:<16} AV {','.join(spec.av.route)}"
+              f"  human {','.join(spec.human.route)}")
     return 0
 
 
@@ -168,6 +207,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="a shipped name, a spec .toml or a .net.xml (default: crossing)")
     check.add_argument("--av-route", type=_edges, help="comma-separated AV edges")
     check.add_argument("--human-route", type=_edges, help="comma-separated human edges")
+    check.add_argument("--junction", help="pick both routes to cross at this junction ID")
     check.set_defaults(func=cmd_check_net)
 
     drivers = sub.add_parser("drivers", help="list the installed human-driver plugins")
@@ -179,7 +219,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-_ROUTE_FLAGS = ("--av-route", "--human-route")
+_ROUTE_FLAGS = ("--av-route", "--human-route", "--junction")
 
 
 def _attach_route_values(argv: Sequence[str]) -> list[str]:

@@ -78,19 +78,32 @@ class NetworkSettings:
     #: the spec's route (as sumo_net.load_network does); () keeps the spec's
     av_route: tuple[str, ...] = ()
     human_route: tuple[str, ...] = ()
+    #: a junction ID of the net: both routes picked to cross there (sumo_net.junction),
+    #: instead of the routes above; "" uses the routes
+    junction: str = ""
 
     def __post_init__(self) -> None:
         _check(self, "network.spec", str)
+        if not isinstance(self.junction, str):
+            _fail("network.junction", "a junction ID (a string)", self.junction)
         for name in ("av_route", "human_route"):
             route = getattr(self, name)
             if not isinstance(route, (list, tuple)) or not all(
                     isinstance(edge, str) and edge for edge in route):
                 _fail(f"network.{name}", "a list of edge ids", route)
             object.__setattr__(self, name, tuple(route))
-        if self.spec.endswith(".net.xml") and not (self.av_route and self.human_route):
+        if self.junction and (self.av_route or self.human_route):
+            raise ConfigError("give 'network.junction' or the routes 'network.av_route' and "
+                              "'network.human_route', not both (got junction "
+                              f"{self.junction!r})")
+        # a missing file is reported as missing (by sumo_net.load_network), not as a net
+        # that lacks routes
+        if self.spec.endswith(".net.xml") and os.path.exists(self.spec) and \
+                not self.junction and not (self.av_route and self.human_route):
             # a bare net has no routes of its own; a spec's routes may be overridden
             raise ConfigError("a bare .net.xml needs both 'network.av_route' and "
-                              f"'network.human_route' (got network.spec {self.spec!r}, "
+                              "'network.human_route', or 'network.junction' (got "
+                              f"network.spec {self.spec!r}, "
                               f"av_route={list(self.av_route)}, "
                               f"human_route={list(self.human_route)})")
 

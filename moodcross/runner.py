@@ -311,14 +311,14 @@ def settings_from_cli(args) -> tuple[StudyConfig, RunSettings]:
     # a relative file (e.g. a replay CSV) means the same file from any working directory;
     # only parameters the driver declares as paths are paths
     params = resolve_driver_paths(driver, params, Path.cwd())
+    from moodcross.cli import network_overrides
+
     net = args.net
     if net is not None and looks_like_path(net):
         net = str(Path(net).expanduser().absolute())
     config = apply_overrides(config, participants=args.participants, seed=args.seed,
-                             network_spec=net,
-                             network_av_route=tuple(args.av_route) if args.av_route else None,
-                             network_human_route=tuple(args.human_route)
-                             if args.human_route else None, driver_name=args.driver,
+                             network_spec=net, **network_overrides(args),
+                             driver_name=args.driver,
                              driver_params=params or None)
     settings = RunSettings(workers=args.workers if args.workers is not None else 0,
                            backend=args.backend or "process", ray_address=args.ray_address,

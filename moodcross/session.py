@@ -31,7 +31,7 @@ class Sink(Protocol):
 def study_network(config: StudyConfig) -> NetworkSpec:
     net = config.network
     return load_network(net.spec, av_route=net.av_route or None,
-                        human_route=net.human_route or None)
+                        human_route=net.human_route or None, junction=net.junction or None)
 
 
 def agent_config(config: StudyConfig, spec: NetworkSpec) -> AgentConfig:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import weakref
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
@@ -122,8 +122,11 @@ class CrossingEnv(gym.Env):
     when the worker's decision returns, before `step` does.
 
     ## Arguments
-    - `network`: a `NetworkSpec`, a shipped network name, a spec `.toml` path (default: the
-      shipped crossing).
+    - `network`: a `NetworkSpec`, a shipped network name, a spec `.toml` or a bare `.net.xml`
+      path (default: the shipped crossing); the CLI's `--net`.
+    - `av_route`, `human_route`: lists of edge IDs (`--av-route`, `--human-route`): needed
+      by a bare `.net.xml`, else they replace the spec's routes.
+    - `junction`: a junction ID (`--junction`): both routes picked to cross there instead.
     - `driver`, `driver_params`: the human-driver plugin and its parameters (default `mood`).
     - `music_aware`: observe the music flag (9 values) or not (8).
     - `driver_seed`: fixes the participant's traits (see above).
@@ -147,8 +150,18 @@ class CrossingEnv(gym.Env):
         brake_wait_from: str = "stop",
         reward_mode: str = "episodic",
         simulation: str = "auto",
+        av_route: Sequence[str] | None = None,
+        human_route: Sequence[str] | None = None,
+        junction: str | None = None,
     ) -> None:
         self._closed = True  # until the simulation is open: close() and __del__ are no-ops
+        # what a copy (pickle, deepcopy) is rebuilt from: it gets a simulation of its own
+        self._init_args: dict[str, Any] = {
+            "network": network, "driver": driver, "driver_params": driver_params,
+            "music_aware": music_aware, "driver_seed": driver_seed, "render_mode": render_mode,
+            "brake_wait_from": brake_wait_from, "reward_mode": reward_mode,
+            "simulation": simulation, "av_route": av_route, "human_route": human_route,
+            "junction": junction}
         check_brake_wait_from(brake_wait_from)
         if reward_mode not in REWARD_MODES:
             raise NetworkError(f"reward_mode must be one of {', '.join(REWARD_MODES)} "
@@ -162,7 +175,7 @@ class CrossingEnv(gym.Env):
 
             require_pygame()
         load_driver(driver)  # an unknown driver fails here, before any simulation starts
-        self.spec_net = spec = network_spec(network)
+        self.spec_net = spec = network_spec(network, av_route, human_route, junction)
         self.brake_wait_from = brake_wait_from
         self.reward_mode = reward_mode
         self.render_mode = render_mode

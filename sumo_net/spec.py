@@ -158,10 +158,17 @@ def load_network(
     *,
     av_route: Sequence[str] | None = None,
     human_route: Sequence[str] | None = None,
+    junction: str | None = None,
 ) -> NetworkSpec:
     """Load a network: a shipped name (default "crossing"), a spec `.toml`, or a bare
-    `.net.xml` (then both routes must be given; everything else takes the defaults)."""
+    `.net.xml` (then both routes must be given, or `junction`; everything else takes the
+    defaults). `junction` picks both routes so that they cross at that junction
+    (sumo_net.junction), replacing the spec's."""
     source = DEFAULT_NETWORK if source is None else source
+    if junction is not None and (av_route or human_route):
+        raise NetworkError("give a junction or the two routes, not both")
+    if junction is not None and (not isinstance(junction, str) or not junction):
+        raise NetworkError(f"junction must be a junction ID (got {junction!r})")
     path = Path(source)
     if path.suffix == "" and not {"/", os.sep} & set(str(source)):
         # a bare name is a shipped network, whatever the working folder holds
@@ -175,25 +182,72 @@ def load_network(
     if path.is_dir():
         raise NetworkError(f"{path}: is a folder; give a spec .toml or a .net.xml")
     if path.name.endswith(".net.xml"):
-        if not av_route or not human_route:
-            raise NetworkError(f"{path}: a bare .net.xml needs --av-route and --human-route")
-        raw: dict[str, Any] = {"net": path.name, "av": {"route": list(av_route)},
-                               "human": {"route": list(human_route)}}
+        if junction is None and (not av_route or not human_route):
+            raise NetworkError(f"{path}: a bare .net.xml needs --av-route and --human-route, "
+                               "or --junction (`moodcross check-net NET` lists the junctions)")
+        raw: dict[str, Any] = {"net": path.name, "av": {"route": list(av_route or ())},
+                               "human": {"route": list(human_route or ())}}
     else:
-        try:
-            raw = tomllib.loads(path.read_text(encoding="utf-8"))
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-            raise NetworkError(f"{path}: invalid TOML: {exc}") from None
-        except OSError as exc:
-            raise NetworkError(f"{path}: cannot read: {exc.strerror or exc}") from None
+        raw = _read_toml(path)
         if av_route:
             raw.setdefault("av", {})["route"] = list(av_route)
         if human_route:
             raw.setdefault("human", {})["route"] = list(human_route)
+    if junction is not None:
+        from sumo_net.junction import pick_routes
+
+        return pick_routes(_net_of(path, raw), junction, _builder(path, raw))
     return _build(path, raw)
 
 
-def _build(path: Path, raw: Mapping[str, Any]) -> NetworkSpec:
+def junctions(source: str | Path) -> list[tuple[str, NetworkSpec]]:
+    """Every junction of a net (a bare `.net.xml` or a spec's) where `--junction` finds a
+    crossing pair, with the spec it would pick."""
+    from sumo_net.junction import crossing_junctions
+
+    path = Path(source)
+    if not path.exists():
+        raise NetworkError(f"{path}: file not found")
+    raw: dict[str, Any]
+    if path.name.endswith(".net.xml"):
+        raw = {"net": path.name, "av": {"route": []}, "human": {"route": []}}
+    else:
+        raw = _read_toml(path)
+    return crossing_junctions(_net_of(path, raw), _builder(path, raw))
+
+
+def _read_toml(path: Path) -> dict[str, Any]:
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise NetworkError(f"{path}: invalid TOML: {exc}") from None
+    except OSError as exc:
+        raise NetworkError(f"{path}: cannot read: {exc.strerror or exc}") from None
+
+
+def _net_of(path: Path, raw: Mapping[str, Any]) -> sumolib.net.Net:
+    if "net" not in raw:
+        raise NetworkError(f"{path.name}: missing key 'net' (the .net.xml file)")
+    net_file = (path.parent / str(raw["net"])).resolve()
+    if not net_file.is_file():
+        raise NetworkError(f"{path.name}: file not found: {net_file}")
+    return _read_net(net_file)
+
+
+def _builder(path: Path, raw: Mapping[str, Any]):  # type: ignore[no-untyped-def]
+    """build(av, human): the spec `raw` with these routes (the net read once for all)."""
+    net = _net_of(path, raw)
+
+    def build(av: Sequence[str], human: Sequence[str]) -> NetworkSpec:
+        routes = {**raw, "av": {**dict(raw.get("av") or {}), "route": list(av)},
+                  "human": {**dict(raw.get("human") or {}), "route": list(human)}}
+        return _build(path, routes, net)
+
+    return build
+
+
+def _build(path: Path, raw: Mapping[str, Any],
+           net: sumolib.net.Net | None = None) -> NetworkSpec:
     where = path.name
     _refuse_unknown(where, raw, _TOP_KEYS, "")
     if "net" not in raw:
@@ -215,7 +269,7 @@ def _build(path: Path, raw: Mapping[str, Any]) -> NetworkSpec:
     human = _vehicle(where, raw, "human")
     if fast > av.max_speed:
         raise NetworkError(f"{where}: 'fast_speed' {fast} exceeds 'av.max_speed' {av.max_speed}")
-    net = _read_net(net_file)
+    net = net if net is not None else _read_net(net_file)
     if not any(e.getFunction() == "internal" for e in net.getEdges(withInternal=True)):
         raise NetworkError(f"{net_file.name}: the net has no internal links (built with "
                            "--no-internal-links?): SUMO could never detect a collision on "

@@ -8,7 +8,7 @@ the generator handed to `reset` (the env's `np_random`).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -40,8 +40,20 @@ PARKED = DriverCommand.forward(0.0)
 SnapListener = Callable[[Snapshot], None]
 
 
-def network_spec(network: NetworkSpec | str | None) -> NetworkSpec:
-    return network if isinstance(network, NetworkSpec) else load_network(network)
+def network_spec(network: NetworkSpec | str | None, av_route: Sequence[str] | None = None,
+                 human_route: Sequence[str] | None = None,
+                 junction: str | None = None) -> NetworkSpec:
+    """The env's network from its arguments, as `--net`, `--av-route`, `--human-route` and
+    `--junction` give it on the command line."""
+    if isinstance(network, NetworkSpec):
+        if av_route or human_route or junction is not None:
+            raise NetworkError("network is a loaded NetworkSpec: its routes are fixed; pass "
+                               "a path or name with av_route/human_route or junction")
+        return network
+    if isinstance(av_route, str) or isinstance(human_route, str):
+        raise NetworkError("av_route and human_route are lists of edge IDs, not strings")
+    return load_network(network, av_route=av_route, human_route=human_route,
+                        junction=junction)
 
 
 def check_brake_wait_from(value: str) -> None:

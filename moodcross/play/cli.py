@@ -11,6 +11,7 @@ from moodcross.config import ConfigError, apply_overrides
 from moodcross.errors import MoodcrossError
 from moodcross.play import require_pygame
 from moodcross.rundir import unlock
+from moodcross.stopping import RunInterrupted, StopSignals
 
 
 def add_parser(sub: argparse._SubParsersAction,
@@ -57,13 +58,14 @@ def play_from_cli(args: argparse.Namespace) -> int:
         if key.strip() == "input":
             raise ConfigError("give a key timeline with --input FILE, not --driver-param input")
         params[key.strip()] = value.strip()
+    from moodcross.cli import network_overrides
+
     net = args.net
     if net is not None and Path(net).exists():
         net = str(Path(net).resolve())
     config = apply_overrides(
         config, seed=args.seed, participants=args.participants, warmup_trials=args.warmup,
-        network_spec=net, network_av_route=tuple(args.av_route) if args.av_route else None,
-        network_human_route=tuple(args.human_route) if args.human_route else None,
+        network_spec=net, **network_overrides(args),
         driver_params=params or None)
     spec = study_network(config)  # a bad network fails here, before any window opens
     music = load_music(args.music, config.songs_per_mood)
@@ -83,10 +85,17 @@ def _play(args: argparse.Namespace, study: Path, config, spec, music) -> int:
     prepare(study, config, args.participant, args.resume)
     options = PlayOptions(study=study, participant=args.participant, music=music,
                           input=args.input, speed=args.speed)
-    session, status, recorded = None, "failed", 0
+    session, status, recorded, stopped = None, "failed", 0, None
+    # SIGTERM (a CI timeout, a batch wrapper) stops the session where it is, like Esc then
+    # "save and quit": every finished trial is on disk, a trial in progress is dropped as a
+    # kill would drop it, and --resume carries on. Installed after the window opens, since
+    # SDL would otherwise turn SIGTERM into a window-close event, i.e. the pause dialog,
+    # which waits for a key nobody presses in a headless run.
+    signals = StopSignals()
     try:
         session = PlaySession(config, spec, options)  # window, audio, simulation
         status = "interrupted"
+        signals.__enter__()
         note_session(study, args.participant, status="running",
                      placeholder_music=music.placeholder,
                      music=str(music.folder) if music.folder else "placeholder (not validated "
@@ -95,18 +104,22 @@ def _play(args: argparse.Namespace, study: Path, config, spec, music) -> int:
         status = "finished"
     except (SessionQuit, KeyboardInterrupt):
         pass
+    except RunInterrupted as exc:
+        stopped = exc
     finally:
+        signals.__exit__()
         if session is not None:
-            session.close(status)
+            session.close(status, stopped_by=signals.name if stopped else None)
         note_session(study, args.participant, status=status)
     if status != "finished":
         from moodcross.play.study import recorded_trials
 
         kept = recorded_trials(study, args.participant)
-        print(f"moodcross play: paused after {kept} recorded trials; continue with "
+        why = f"stopped by {signals.name}" if stopped else "paused"
+        print(f"moodcross play: {why} after {kept} recorded trials; continue with "
               f"`moodcross play --study {study} --participant {args.participant} --resume`",
               file=sys.stderr)
-        return 3
+        return stopped.exit_code if stopped else 3
     done = merge(study, config)
     print(f"participant {args.participant}: {recorded} trials recorded in {study} "
           f"(participants recorded: {', '.join(map(str, done))}); `moodcross report {study}` "

@@ -318,7 +318,11 @@ class PlaySession:
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
         _atomic_write(self.log_path, json.dumps(self.log, indent=2) + "\n")
 
-    def close(self, status: str | None = None) -> None:
+    def close(self, status: str | None = None, stopped_by: str | None = None) -> None:
+        """Record how the session ended (`stopped_by`: the signal that stopped it) and free
+        the window, audio and simulation."""
+        if stopped_by is not None and self.log["sittings"]:
+            self.log["sittings"][-1].update(ended=_stamp(), stopped_by=stopped_by)
         if status is not None:
             self.log["status"] = status
             self._save_log()
