@@ -28,6 +28,11 @@ def _is_user_error(exc: BaseException) -> bool:
     return isinstance(exc, tuple(classes))
 
 
+def looks_like_file(net: str) -> bool:
+    """A `--net` value naming a file (a spec .toml or a .net.xml), not a shipped name."""
+    return net.endswith((".toml", ".xml")) or os.sep in net or "/" in net
+
+
 def _edges(text: str) -> list[str]:
     return [e.strip() for e in text.split(",") if e.strip()]
 
@@ -48,7 +53,10 @@ def study_flags(parser: argparse.ArgumentParser,
 
 def network_overrides(args: argparse.Namespace) -> dict[str, object]:
     """`apply_overrides` keywords for the route flags: routes and a junction exclude each
-    other, so a flag of one kind clears the other kind set in a config file."""
+    other, so a flag of one kind clears the other kind set in a config file. A `--net` file
+    that does not exist is reported as missing first, before anything about its routes."""
+    if args.net is not None and looks_like_file(args.net) and not os.path.exists(args.net):
+        raise NetworkError(f"{args.net}: file not found")
     av = tuple(args.av_route) if args.av_route else None
     human = tuple(args.human_route) if args.human_route else None
     junction = args.junction

@@ -96,10 +96,8 @@ class NetworkSettings:
             raise ConfigError("give 'network.junction' or the routes 'network.av_route' and "
                               "'network.human_route', not both (got junction "
                               f"{self.junction!r})")
-        # a missing file is reported as missing (by sumo_net.load_network), not as a net
-        # that lacks routes
-        if self.spec.endswith(".net.xml") and os.path.exists(self.spec) and \
-                not self.junction and not (self.av_route and self.human_route):
+        if self.spec.endswith(".net.xml") and not self.junction and not (
+                self.av_route and self.human_route):
             # a bare net has no routes of its own; a spec's routes may be overridden
             raise ConfigError("a bare .net.xml needs both 'network.av_route' and "
                               "'network.human_route', or 'network.junction' (got "

@@ -116,6 +116,12 @@ class CrossingEnv(gym.Env):
     heading, the time, both speeds, the AV's last action and its decision point, the music
     and a crash.
 
+    ## Copies (pickle, deepcopy)
+    A copy is a new env built from the same constructor arguments, with a simulation of its
+    own (in a worker when this process already holds one); it starts unreset, so call
+    `reset` first: it never shares or continues the original's simulation or episode.
+    Step listeners and a render window are not copied.
+
     ## Step listeners
     `add_step_listener(fn)`: `fn(env, snapshot)` is called after every simulation step (a
     `sumo_net.world.Snapshot`); for a worker env, the step's snapshots are delivered in order
@@ -328,10 +334,33 @@ class CrossingEnv(gym.Env):
     def _observe(self, s: Snapshot) -> np.ndarray:
         return observation(s, self._happy, self._box)
 
+    def __reduce__(self) -> tuple[Any, ...]:
+        # A copy never shares this env's simulation (libsumo's one per process, or a worker
+        # reached through a socket): pickle and deepcopy rebuild the env from its
+        # constructor arguments, with a simulation of its own, to be reset before use.
+        return (rebuild, (type(self), copy_arguments(self._init_args),
+                           getattr(self, "spec", None)))
+
     def __del__(self) -> None:
         # also closes the window; the simulation itself is freed by the finalizer
         if not getattr(self, "_closed", True):
             self.close()
+
+
+def copy_arguments(args: Mapping[str, Any]) -> dict[str, Any]:
+    """Constructor arguments for a copy: "local" would fail in the process that holds the
+    original, so a copy's simulation is placed as "auto" places it."""
+    out = dict(args)
+    if out.get("simulation") == "local":
+        out["simulation"] = "auto"
+    return out
+
+
+def rebuild(cls: type, kwargs: dict[str, Any], env_spec: Any = None) -> Any:
+    env = cls(**kwargs)
+    if env_spec is not None:
+        env.spec = env_spec  # what gym.make set on the original
+    return env
 
 
 def observation(s: Snapshot, happy: float, box: gym.spaces.Box) -> np.ndarray:

@@ -16,12 +16,15 @@ a crash, the timeout penalty if it did not finish); the human's is the same for 
 car (its own completion time). Both agents terminate together when the trial ends (both
 finished, a crash, or the time limit; `infos[agent]["timed_out"]`); a car that finished
 first just waits. `reset(seed=s)` determines the episode; the simulation lives in this
-process or in a worker, as for `CrossingEnv` (`simulation`).
+process or in a worker, as for `CrossingEnv` (`simulation`). The network arguments
+(`network`, `av_route`, `human_route`, `junction`) and copies (pickle, deepcopy: a new env
+from the same arguments, to be reset) work as for `CrossingEnv`.
 """
 
 from __future__ import annotations
 
 import warnings
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -31,7 +34,15 @@ from pettingzoo import ParallelEnv
 
 from drivers.base import BRAKE as HUMAN_BRAKE
 from drivers.base import DriverCommand
-from sumo_net.env import REWARD_MODES, action_index, mood_option, observation, observation_space
+from sumo_net.env import (
+    REWARD_MODES,
+    action_index,
+    copy_arguments,
+    mood_option,
+    observation,
+    observation_space,
+    rebuild,
+)
 from sumo_net.env_worker import RemoteTrial, open_trial
 from sumo_net.errors import NetworkError
 from sumo_net.spec import NetworkSpec
@@ -48,14 +59,22 @@ class CrossingParallelEnv(ParallelEnv):
     def __init__(self, network: NetworkSpec | str | None = None, music_aware: bool = True,
                  reward_mode: str = "episodic", forward_speed: float | None = None,
                  reverse_speed: float = 2.0, brake_wait_from: str = "stop",
-                 render_mode: str | None = None, simulation: str = "auto") -> None:
+                 render_mode: str | None = None, simulation: str = "auto",
+                 av_route: Sequence[str] | None = None,
+                 human_route: Sequence[str] | None = None, junction: str | None = None) -> None:
         self._trial: Any = None
+        self._init_args: dict[str, Any] = {
+            "network": network, "music_aware": music_aware, "reward_mode": reward_mode,
+            "forward_speed": forward_speed, "reverse_speed": reverse_speed,
+            "brake_wait_from": brake_wait_from, "render_mode": render_mode,
+            "simulation": simulation, "av_route": av_route, "human_route": human_route,
+            "junction": junction}
         if reward_mode not in REWARD_MODES:
             raise NetworkError(f"reward_mode must be one of {', '.join(REWARD_MODES)} "
                                f"(got {reward_mode!r})")
         if render_mode not in (None, "rgb_array"):
             raise NetworkError(f"render_mode must be None or 'rgb_array' (got {render_mode!r})")
-        self.spec_net = spec = network_spec(network)
+        self.spec_net = spec = network_spec(network, av_route, human_route, junction)
         self.reward_mode, self.render_mode = reward_mode, render_mode
         self.metadata = {**self.metadata, "render_fps": round(1.0 / spec.step_length)}
         speed = spec.human.max_speed if forward_speed is None else float(forward_speed)
@@ -156,6 +175,11 @@ class CrossingParallelEnv(ParallelEnv):
         if self._trial is not None:
             self._trial.close()
             self._trial = None
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        # as CrossingEnv: a copy is rebuilt from the constructor arguments, never shares
+        # the simulation, and must be reset
+        return (rebuild, (type(self), copy_arguments(self._init_args)))
 
     def __del__(self) -> None:
         self.close()

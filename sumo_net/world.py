@@ -15,7 +15,9 @@ from __future__ import annotations
 
 import math
 import os
+import shutil
 import tempfile
+import weakref
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -116,7 +118,11 @@ class World:
                 "vectorization_mode='async')")
         self.spec = spec
         self.dt = spec.step_length
-        self._tmp = tempfile.TemporaryDirectory(prefix="moodcross-")
+        # A forked child inherits this object but not the simulation's ownership: its exit
+        # (atexit, finalizers) must not close the simulation or delete the files the
+        # parent's simulation reloads every trial, as TemporaryDirectory's finalizer would.
+        self._owner = os.getpid()
+        self._tmp = _ScratchDir(self._owner)
         additional = Path(self._tmp.name) / "cars.add.xml"
         additional.write_text(_additional_xml(spec), encoding="utf-8")
         background = ["-r", str(spec.route_file)] if spec.route_file else []
@@ -229,6 +235,8 @@ class World:
 
     def close(self) -> None:
         global _open_world
+        if os.getpid() != self._owner:
+            return  # a forked child's copy: the parent's simulation is not ours to close
         if _open_world is self:
             libsumo.close()
             _open_world = None
@@ -256,6 +264,9 @@ class World:
     # -- internals ---------------------------------------------------------------------------
 
     def _check_open(self) -> None:
+        if os.getpid() != self._owner:
+            raise NetworkError(f"this simulation belongs to process {self._owner}; a forked "
+                               "child cannot use its parent's env: make a new env in the child")
         if _open_world is not self:
             raise NetworkError("this world is closed")
 
@@ -310,6 +321,23 @@ class World:
                 and -av.vtype.width - margin < hu_d < self._clear[1] + margin):
             return False
         return footprints_overlap(footprint(AV, av.vtype), footprint(HUMAN, hu.vtype))
+
+
+class _ScratchDir:
+    """A temporary folder that only the process that made it removes (at cleanup() or at
+    its exit), never a forked child."""
+
+    def __init__(self, owner: int) -> None:
+        self.name = tempfile.mkdtemp(prefix="moodcross-")
+        self._finalizer = weakref.finalize(self, _remove_dir, self.name, owner)
+
+    def cleanup(self) -> None:
+        self._finalizer()
+
+
+def _remove_dir(path: str, owner: int) -> None:
+    if os.getpid() == owner:
+        shutil.rmtree(path, ignore_errors=True)
 
 
 def _close_quietly() -> None:

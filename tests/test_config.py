@@ -111,7 +111,8 @@ def test_ints_given_for_floats_are_stored_as_floats() -> None:
     ("[network]\nspec = ''", "'network.spec' must be a non-empty string (got '')"),
     ("[network]\nav_route = 'e1'", "'network.av_route' must be a list of edge ids (got 'e1')"),
     ("[network]\nspec = 'x.net.xml'\nav_route = ['a']",
-     "a bare .net.xml needs both 'network.av_route' and 'network.human_route' (got "
+     "a bare .net.xml needs both 'network.av_route' and 'network.human_route', or "
+     "'network.junction' (got "
      "network.spec 'x.net.xml', av_route=['a'], human_route=[])"),
     ("[driver.params]\nk = [1, 2]",
      "'driver.params.k' must be a string, a finite number or a boolean (got [1, 2])"),
