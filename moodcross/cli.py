@@ -57,6 +57,8 @@ def network_overrides(args: argparse.Namespace) -> dict[str, object]:
     that does not exist is reported as missing first, before anything about its routes."""
     if args.net is not None and looks_like_file(args.net) and not os.path.exists(args.net):
         raise NetworkError(f"{args.net}: file not found")
+    if args.junction is not None and (args.av_route or args.human_route):
+        raise NetworkError("give --junction or --av-route/--human-route, not both")
     av = tuple(args.av_route) if args.av_route else None
     human = tuple(args.human_route) if args.human_route else None
     junction = args.junction
@@ -77,12 +79,27 @@ def cmd_check_net(args: argparse.Namespace) -> int:
     bare = source is not None and Path(source).name.endswith(".net.xml")
     if bare and not Path(source).exists():
         raise NetworkError(f"{source}: file not found")
-    if bare and args.junction is None and not args.av_route and not args.human_route:
+    if args.junction is None and not args.av_route and not args.human_route and (
+            bare or (source is not None and _spec_without_routes(Path(source)))):
         return _list_junctions(source, junctions(source))
     spec = load_network(source, av_route=args.av_route, human_route=args.human_route,
                         junction=args.junction)
     print(spec.describe())
     return 0
+
+
+def _spec_without_routes(path: Path) -> bool:
+    """A spec .toml that names a net but neither car's route: check-net lists junctions."""
+    import tomllib
+
+    if path.suffix != ".toml" or not path.is_file():
+        return False
+    try:
+        raw = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return False  # load_network says what is wrong with it
+    return "net" in raw and not any(isinstance(raw.get(car), dict) and "route" in raw[car]
+                                    for car in ("av", "human"))
 
 
 def _list_junctions(source: str, found: list) -> int:  # type: ignore[type-arg]

@@ -335,7 +335,8 @@ def _number(where: str, raw: Mapping[str, Any], key: str, default: float, *, low
 def _vehicle(where: str, raw: Mapping[str, Any], which: str) -> VehicleSpec:
     table = raw.get(which)
     if not isinstance(table, Mapping):
-        raise NetworkError(f"{where}: missing table [{which}] with its 'route'")
+        raise NetworkError(f"{where}: missing table [{which}] with its 'route' (or give a "
+                           "junction: --junction J)")
     _refuse_unknown(where, table, _VEHICLE_KEYS, f"{which}.")
     route = table.get("route")
     if (not isinstance(route, list) or not route
