@@ -211,12 +211,31 @@ def _warn_timeouts(run_dir: Path, spec: NetworkSpec) -> None:
     with open(run_dir / "trials.csv", newline="", encoding="utf-8") as fh:
         rows = [(r["av_timed_out"], r["human_timed_out"]) for r in csv.DictReader(fh)]
     share = [sum(r[i] == "1" for r in rows) / max(len(rows), 1) for i in (0, 1)]
-    if max(share) > TIMEOUT_WARNING:
-        print(f"moodcross: warning: {100 * share[0]:.1f}% of trials ended with the AV and "
-              f"{100 * share[1]:.1f}% with the human unfinished at the {spec.max_trial_time:g} s "
-              "limit (left out of the completion times): the driver is slower than the limit "
-              "allows for, or max_trial_time is set too short (moodcross check-net shows the "
-              "derived one)", file=sys.stderr)
+    message = timeout_warning(share[0], share[1], spec.max_trial_time)
+    if message:
+        print(message, file=sys.stderr)
+
+
+def timeout_warning(av_share: float, human_share: float, limit: float) -> str | None:
+    """The warning for shares of trials that ended with the AV / the human car unfinished,
+    naming the car (or both) above TIMEOUT_WARNING and what makes that car slow."""
+    av, human = av_share > TIMEOUT_WARNING, human_share > TIMEOUT_WARNING
+    if not (av or human):
+        return None
+    if av and human:
+        who = (f"{100 * av_share:.1f}% of trials ended with the AV and {100 * human_share:.1f}% "
+               "with the human car still driving")
+    elif av:
+        who = (f"{100 * av_share:.1f}% of trials ended with the AV still driving (the human "
+               f"car: {100 * human_share:.1f}%)")
+    else:
+        who = (f"{100 * human_share:.1f}% of trials ended with the human car still driving "
+               f"(the AV: {100 * av_share:.1f}%)")
+    causes = [c for c, on in (("the AV's actions are too slow for it (SLOW, BRAKE waits)", av),
+                              ("the driver is slower than the limit allows for", human)) if on]
+    return (f"moodcross: warning: {who} at the {limit:g} s limit (left out of the completion "
+            f"times): {' and '.join(causes)}, or max_trial_time is set too short (moodcross "
+            "check-net shows the derived one)")
 
 
 def _run_participants(config: StudyConfig, settings: RunSettings, run_dir: Path,

@@ -243,5 +243,21 @@ def test_a_run_with_many_timed_out_trials_says_so(tmp_path: Path, monkeypatch, c
     assert main(["run", "--config", "slow.toml", "--out", "run", "--quiet", "--no-report",
                  "--workers", "1"]) == 0
     err = capsys.readouterr().err
-    assert "moodcross: warning: 0.0% of trials ended with the AV and 100.0% with the human " \
-        "unfinished at the 59 s limit" in err
+    spec = load_network()
+    assert f"moodcross: warning: 100.0% of trials ended with the human car still driving " \
+        f"(the AV: 0.0%) at the {spec.max_trial_time:g} s limit" in err
+    assert "the driver is slower" in err and "the AV's actions" not in err
+
+
+def test_the_timeout_warning_names_the_car_that_was_unfinished() -> None:
+    from moodcross.runner import TIMEOUT_WARNING, timeout_warning
+
+    assert timeout_warning(TIMEOUT_WARNING, TIMEOUT_WARNING, 30.0) is None
+    av = timeout_warning(0.25, 0.0, 30.0)
+    assert av is not None and "25.0% of trials ended with the AV still driving (the human " \
+        "car: 0.0%) at the 30 s limit" in av
+    assert "the AV's actions" in av and "driver" not in av
+    both = timeout_warning(0.5, 0.02, 30.0)
+    assert both is not None and "50.0% of trials ended with the AV and 2.0% with the human " \
+        "car still driving" in both
+    assert "the AV's actions" in both and "the driver is slower" in both
