@@ -234,6 +234,41 @@ def test_killed_session_keeps_finished_trials_and_resumes(files):
         "1", "2", "3", "4"]
 
 
+def test_sigterm_stops_at_once_keeps_trials_records_it_and_resumes(files):
+    """A headless session under a CI timeout or a batch wrapper: SIGTERM stops it where it
+    is (not the pause dialog, which waits for a key nobody presses), exit 143, and the
+    resumed session's tables equal an uninterrupted one's."""
+    study = files["root"] / "termed"
+    part = study / "parts" / "p001.trials.csv"
+    cmd = [sys.executable, "-m", "moodcross.cli", "play", "--study", str(study),
+           "--participant", "1", "--config", str(files["config"]), "--input",
+           str(files["keys"]), "--speed", FAST]
+    proc = subprocess.Popen(cmd, env={**os.environ}, stderr=subprocess.PIPE, text=True)
+    while not (part.exists() and part.read_text().count("\n") >= 1) and proc.poll() is None:
+        time.sleep(0.01)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=300)  # a hang guard, not a speed bound
+    assert proc.returncode == 143, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "stopped by SIGTERM after" in lines[0], err
+    assert f"moodcross play --study {study} --participant 1 --resume" in lines[0]
+    kept = part.read_text().splitlines()
+    assert 1 <= len(kept) < 4
+    assert f"after {len(kept)} recorded trials" in lines[0]
+    log = json.loads((study / "play" / "p001.json").read_text())
+    assert log["status"] == "interrupted"
+    assert log["sittings"][-1]["stopped_by"] == "SIGTERM" and log["sittings"][-1]["ended"]
+    assert len(log["trials"]) == len(kept)
+    done = subprocess.run([*cmd, "--resume"], env={**os.environ}, capture_output=True,
+                          text=True)
+    assert done.returncode == 0, done.stderr
+    resumed = part.read_text().splitlines()
+    assert resumed[:len(kept)] == kept and len(resumed) == 4
+    whole = files["root"] / "whole-p1"
+    assert play(files, whole, 1) == 0
+    assert (whole / "parts" / "p001.trials.csv").read_text().splitlines() == resumed
+
+
 def test_window_keyboard_gamepad_pause_and_dialog(crossing):
     from moodcross.play.window import Hud, PlayWindow
 
