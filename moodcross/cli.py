@@ -7,6 +7,7 @@ import argparse
 import os
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 from typing import NoReturn
 
 from drivers.base import DriverError
@@ -71,8 +72,6 @@ def network_overrides(args: argparse.Namespace) -> dict[str, object]:
 
 
 def cmd_check_net(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
     from sumo_net.spec import junctions, load_network
 
     source = args.spec
