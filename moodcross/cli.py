@@ -185,6 +185,15 @@ def cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_export(args: argparse.Namespace) -> int:
+    from moodcross.export import export_fcd
+
+    written = export_fcd(Path(args.run_dir), Path(args.fcd), args.participant, args.trial)
+    print(f"{len(written)} trial(s) written to {args.fcd} as SUMO FCD XML (each re-simulated "
+          "and checked against trials.csv and decisions.csv)")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="moodcross",
@@ -233,6 +242,15 @@ def build_parser() -> argparse.ArgumentParser:
     check.add_argument("--human-route", type=_edges, help="comma-separated human edges")
     check.add_argument("--junction", help="pick both routes to cross at this junction ID")
     check.set_defaults(func=cmd_check_net)
+
+    export = sub.add_parser("export", help="recorded trials as SUMO FCD XML (fcd-export)")
+    export.add_argument("run_dir", help="a run directory written by `moodcross run`")
+    export.add_argument("--fcd", required=True, metavar="DIR",
+                        help="output folder: one pNNN-tKKK.fcd.xml per trial")
+    export.add_argument("--participant", type=int, metavar="N",
+                        help="only this participant (default: all)")
+    export.add_argument("--trial", type=int, metavar="K", help="only this trial (1-based)")
+    export.set_defaults(func=cmd_export)
 
     drivers = sub.add_parser("drivers", help="list the installed human-driver plugins")
     drivers.set_defaults(func=cmd_drivers)

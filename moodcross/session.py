@@ -88,8 +88,12 @@ def run_trial(env: CrossingEnv, agent: LearnerPair, config: StudyConfig, partici
 
 def run_participant(config: StudyConfig, participant: int, sink: Sink,
                     tick: Callable[[], None] | None = None,
-                    spec: NetworkSpec | None = None) -> LearnerPair:
-    """Run one participant's whole schedule; return the trained learner pair."""
+                    spec: NetworkSpec | None = None,
+                    watch: Callable[[TrialPlan, CrossingEnv], None] | None = None,
+                    last_trial: int | None = None) -> LearnerPair:
+    """Run one participant's whole schedule; return the trained learner pair. `watch(plan,
+    env)` is called before each trial (moodcross.resim attaches step listeners with it);
+    `last_trial` stops after that recorded trial (a re-simulation needs no more)."""
     import torch
 
     torch.set_num_threads(1)  # bit-identical training needs one thread per process
@@ -101,6 +105,10 @@ def run_participant(config: StudyConfig, participant: int, sink: Sink,
                             seed=seeds.int_seed(config.seed, participant, "agent-init"))
         env = make_env(config, participant, spec)
         for plan in participant_schedule(config, participant):
+            if last_trial is not None and not plan.warmup and plan.trial > last_trial:
+                break
+            if watch is not None:
+                watch(plan, env)
             outcome, observations, actions, reward = run_trial(env, agent, config,
                                                                participant, plan)
             if plan.warmup:

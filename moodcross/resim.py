@@ -1,0 +1,178 @@
+"""Re-simulating recorded trials of a run, step by step, for `moodcross export` and `view`.
+
+A run keeps no trajectories, but it is deterministic: the participant's schedule, seeds,
+driver and learners follow from the run's config.toml alone. So a trial is reproduced by
+running its participant again (training included) up to that trial, through the same
+`moodcross.session.run_participant` the run used, and every re-simulated trial is checked
+against its recorded rows in trials.csv and decisions.csv before it is used.
+"""
+
+from __future__ import annotations
+
+import csv
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from moodcross.config import ConfigError, load_config
+from moodcross.errors import MoodcrossError
+from moodcross.protocol import TrialPlan
+from moodcross.records import Row, format_rows
+from moodcross.session import ParticipantFailed, run_participant, study_network
+from sumo_net.env import CrossingEnv
+from sumo_net.spec import NetworkSpec
+from sumo_net.world import Snapshot
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleState:
+    """One car at one simulation step, as SUMO's fcd-export writes it."""
+
+    id: str
+    x: float  # m, front bumper
+    y: float
+    angle: float  # degrees, navigational: 0 north, clockwise
+    speed: float  # m/s
+    lane: str
+    pos: float  # m along the lane
+
+
+@dataclass
+class TrialTrace:
+    """A re-simulated recorded trial: SUMO's state after every step, the env's snapshots and
+    the recorded decisions (time, point, action, model) it reproduced."""
+
+    participant: int
+    trial: int
+    plan: TrialPlan
+    steps: list[tuple[float, list[VehicleState]]] = field(default_factory=list)
+    snapshots: list[Snapshot] = field(default_factory=list)
+    decisions: list[dict[str, str]] = field(default_factory=list)
+
+
+def recorded(run_dir: Path) -> dict[int, list[int]]:
+    """The recorded trial numbers of each participant, from trials.csv."""
+    out: dict[int, list[int]] = {}
+    for row in _read(run_dir / "trials.csv"):
+        out.setdefault(int(row["participant"]), []).append(int(row["trial"]))
+    return out
+
+
+def _read(path: Path) -> list[dict[str, str]]:
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            return list(csv.DictReader(fh))
+    except FileNotFoundError:
+        raise MoodcrossError(f"{path}: not found; is {path.parent} a finished run "
+                             "directory?") from None
+
+
+def _lines(path: Path, participant: int) -> dict[int, list[str]]:
+    """Recorded lines of one participant by trial (the header skipped)."""
+    out: dict[int, list[str]] = {}
+    with open(path, encoding="utf-8") as fh:
+        next(fh, None)
+        for line in fh:
+            p, t = line.split(",", 2)[:2]
+            if int(p) == participant:
+                out.setdefault(int(t), []).append(line.rstrip("\n"))
+    return out
+
+
+def select(run_dir: Path, participant: int | None, trial: int | None) -> dict[int, list[int]]:
+    """The recorded trials a `--participant N --trial K` choice names (either may be None:
+    all of them); a choice that names nothing recorded is a one-line error."""
+    have = recorded(run_dir)
+    if participant is not None and participant not in have:
+        raise MoodcrossError(f"{run_dir}: no recorded trials of participant {participant} "
+                             f"(recorded: {_span(sorted(have))})")
+    chosen = {p: ts for p, ts in have.items() if participant in (None, p)}
+    if trial is not None:
+        chosen = {p: [trial] for p, ts in chosen.items() if trial in ts}
+        if not chosen:
+            raise MoodcrossError(f"{run_dir}: trial {trial} is not recorded"
+                                 + (f" for participant {participant}" if participant is not None
+                                    else "") + " (trials are numbered from 1)")
+    return chosen
+
+
+def _span(values: list[int]) -> str:
+    return f"{values[0]}..{values[-1]}" if values else "none"
+
+
+def run_spec(run_dir: Path) -> tuple[object, NetworkSpec]:
+    """The run's configuration and network (every input path in it is absolute)."""
+    path = run_dir / "config.toml"
+    if not path.is_file():
+        raise MoodcrossError(f"{run_dir}: no config.toml; give a run directory written by "
+                             "`moodcross run`")
+    try:
+        config = load_config(path)
+    except ConfigError as exc:
+        raise MoodcrossError(f"{run_dir}: its config.toml no longer loads: {exc}") from None
+    if config.driver.name == "human":
+        raise MoodcrossError(f"{run_dir}: a `moodcross play` study: its human car was a person, "
+                             "so its trials cannot be re-simulated (each trial's trajectory "
+                             "is in controls/ in the replay driver's format)")
+    return config, study_network(config)
+
+
+def resimulate(run_dir: Path, participant: int, trials: Iterable[int]) -> Iterator[TrialTrace]:
+    """Re-simulate `participant` up to the last of `trials`; yield each of those trials'
+    trace once it has been checked against its recorded rows (all traces come at the end of
+    the re-simulation, in trial order)."""
+    import libsumo
+
+    config, spec = run_spec(run_dir)
+    wanted = sorted(set(trials))
+    trial_lines = _lines(run_dir / "trials.csv", participant)
+    decision_lines = _lines(run_dir / "decisions.csv", participant)
+    traces: dict[int, TrialTrace] = {}
+    current: list[TrialTrace | None] = [None]
+
+    def on_step(env: CrossingEnv, snap: Snapshot) -> None:
+        trace = current[0]
+        if trace is None:
+            return
+        cars = [VehicleState(v, *libsumo.vehicle.getPosition(v), libsumo.vehicle.getAngle(v),
+                             libsumo.vehicle.getSpeed(v), libsumo.vehicle.getLaneID(v),
+                             libsumo.vehicle.getLanePosition(v))
+                for v in libsumo.vehicle.getIDList()]
+        trace.steps.append((snap.time, cars))
+        trace.snapshots.append(snap)
+
+    def watch(plan: TrialPlan, env: CrossingEnv) -> None:
+        if env.simulation != "local":  # the listener reads SUMO's own state in-process
+            raise MoodcrossError("re-simulation needs the simulation in this process, and "
+                                 "another one is open here")
+        if not getattr(env, "_resim_listener", False):
+            env.add_step_listener(on_step)
+            env._resim_listener = True  # type: ignore[attr-defined]
+        keep = not plan.warmup and plan.trial in wanted
+        current[0] = traces.setdefault(plan.trial, TrialTrace(participant, plan.trial, plan)) \
+            if keep else None
+
+    class Check:
+        def write_trial(self, trial_row: Row, decision_rows: list[Row]) -> bool:
+            trial = int(trial_row[1])  # type: ignore[call-overload]
+            fresh = format_rows([trial_row]).rstrip("\n")
+            fresh_decisions = format_rows(decision_rows).splitlines()
+            if [fresh] != trial_lines.get(trial) or \
+                    fresh_decisions != decision_lines.get(trial, []):
+                raise MoodcrossError(
+                    f"the re-simulated trial {trial} differs from its recorded rows in "
+                    "trials.csv/decisions.csv: the run was made by another version of "
+                    "moodcross, or an input changed since (the manifest lists them)")
+            if trial in traces:
+                traces[trial].decisions = [dict(zip(("index", "point", "action", "model",
+                                                     "time"), map(str, r[2:7]), strict=True))
+                                           for r in decision_rows]
+            return True
+
+    try:
+        run_participant(config, participant, Check(), spec=spec, watch=watch,
+                        last_trial=wanted[-1])
+    except ParticipantFailed as exc:
+        raise MoodcrossError(f"{run_dir}: {exc}") from None
+    for trial in wanted:
+        yield traces[trial]
