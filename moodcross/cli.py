@@ -8,6 +8,7 @@ import dataclasses
 import os
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 from typing import NoReturn
 
 from drivers.base import DriverError
@@ -29,6 +30,11 @@ def _is_user_error(exc: BaseException) -> bool:
     return isinstance(exc, tuple(classes))
 
 
+def looks_like_file(net: str) -> bool:
+    """A `--net` value naming a file (a spec .toml or a .net.xml), not a shipped name."""
+    return net.endswith((".toml", ".xml")) or os.sep in net or "/" in net
+
+
 def _edges(text: str) -> list[str]:
     return [e.strip() for e in text.split(",") if e.strip()]
 
@@ -43,13 +49,70 @@ def study_flags(parser: argparse.ArgumentParser,
     parser.add_argument("--av-route", type=_edges, help="AV edges (with a bare .net.xml)")
     parser.add_argument("--human-route", type=_edges,
                         help="human edges (with a bare .net.xml)")
+    parser.add_argument("--junction", help="pick both routes to cross at this junction ID "
+                        "(instead of --av-route/--human-route; check-net NET lists them)")
+
+
+def network_overrides(args: argparse.Namespace) -> dict[str, object]:
+    """`apply_overrides` keywords for the route flags: routes and a junction exclude each
+    other, so a flag of one kind clears the other kind set in a config file. A `--net` file
+    that does not exist is reported as missing first, before anything about its routes."""
+    if args.net is not None and looks_like_file(args.net) and not os.path.exists(args.net):
+        raise NetworkError(f"{args.net}: file not found")
+    if args.junction is not None and (args.av_route or args.human_route):
+        raise NetworkError("give --junction or --av-route/--human-route, not both")
+    av = tuple(args.av_route) if args.av_route else None
+    human = tuple(args.human_route) if args.human_route else None
+    junction = args.junction
+    if junction is not None and av is None and human is None:
+        av = human = ()
+    elif junction is None and (av is not None or human is not None):
+        junction = ""
+    return {"network_av_route": av, "network_human_route": human,
+            "network_junction": junction}
 
 
 def cmd_check_net(args: argparse.Namespace) -> int:
-    from sumo_net.spec import load_network
+    from sumo_net.spec import junctions, load_network
 
-    spec = load_network(args.spec, av_route=args.av_route, human_route=args.human_route)
+    source = args.spec
+    bare = source is not None and Path(source).name.endswith(".net.xml")
+    if bare and not Path(source).exists():
+        raise NetworkError(f"{source}: file not found")
+    if args.junction is None and not args.av_route and not args.human_route and (
+            bare or (source is not None and _spec_without_routes(Path(source)))):
+        return _list_junctions(source, junctions(source))
+    spec = load_network(source, av_route=args.av_route, human_route=args.human_route,
+                        junction=args.junction)
     print(spec.describe())
+    return 0
+
+
+def _spec_without_routes(path: Path) -> bool:
+    """A spec .toml that names a net but neither car's route: check-net lists junctions."""
+    import tomllib
+
+    if path.suffix != ".toml" or not path.is_file():
+        return False
+    try:
+        raw = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return False  # load_network says what is wrong with it
+    return "net" in raw and not any(isinstance(raw.get(car), dict) and "route" in raw[car]
+                                    for car in ("av", "human"))
+
+
+def _list_junctions(source: str, found: list) -> int:  # type: ignore[type-arg]
+    if not found:
+        raise NetworkError(f"{source}: no junction has two car movements on crossing "
+                           "approaches that make a usable crossing; give --av-route and "
+                           "--human-route (docs/networks.md)")
+    print(f"{source}: {len(found)} junction(s) with a crossing pair (moodcross check-net "
+          f"{source} --junction J shows one; run --net {source} --junction J uses it)")
+    width = max(len(j) for j, _ in found)
+    for junction, spec in found:
+        print(f"  {junction:<{width}}  {spec.junction_type:<16} AV {','.join(spec.av.route)}"
+              f"  human {','.join(spec.human.route)}")
     return 0
 
 
@@ -160,6 +223,15 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_export(args: argparse.Namespace) -> int:
+    from moodcross.export import export_fcd
+
+    written = export_fcd(Path(args.run_dir), Path(args.fcd), args.participant, args.trial)
+    print(f"{len(written)} trial(s) written to {args.fcd} as SUMO FCD XML (each re-simulated "
+          "and checked against trials.csv and decisions.csv)")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="moodcross",
@@ -217,7 +289,17 @@ def build_parser() -> argparse.ArgumentParser:
                        help="a shipped name, a spec .toml or a .net.xml (default: crossing)")
     check.add_argument("--av-route", type=_edges, help="comma-separated AV edges")
     check.add_argument("--human-route", type=_edges, help="comma-separated human edges")
+    check.add_argument("--junction", help="pick both routes to cross at this junction ID")
     check.set_defaults(func=cmd_check_net)
+
+    export = sub.add_parser("export", help="recorded trials as SUMO FCD XML (fcd-export)")
+    export.add_argument("run_dir", help="a run directory written by `moodcross run`")
+    export.add_argument("--fcd", required=True, metavar="DIR",
+                        help="output folder: one pNNN-tKKK.fcd.xml per trial")
+    export.add_argument("--participant", type=int, metavar="N",
+                        help="only this participant (default: all)")
+    export.add_argument("--trial", type=int, metavar="K", help="only this trial (1-based)")
+    export.set_defaults(func=cmd_export)
 
     drivers = sub.add_parser("drivers", help="list the installed human-driver plugins")
     drivers.set_defaults(func=cmd_drivers)
@@ -228,7 +310,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-_ROUTE_FLAGS = ("--av-route", "--human-route")
+_ROUTE_FLAGS = ("--av-route", "--human-route", "--junction")
 
 
 def _attach_route_values(argv: Sequence[str]) -> list[str]:

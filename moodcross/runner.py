@@ -212,12 +212,31 @@ def _warn_timeouts(run_dir: Path, spec: NetworkSpec) -> None:
     with open(run_dir / "trials.csv", newline="", encoding="utf-8") as fh:
         rows = [(r["av_timed_out"], r["human_timed_out"]) for r in csv.DictReader(fh)]
     share = [sum(r[i] == "1" for r in rows) / max(len(rows), 1) for i in (0, 1)]
-    if max(share) > TIMEOUT_WARNING:
-        print(f"moodcross: warning: {100 * share[0]:.1f}% of trials ended with the AV and "
-              f"{100 * share[1]:.1f}% with the human unfinished at the {spec.max_trial_time:g} s "
-              "limit (left out of the completion times): the driver is slower than the limit "
-              "allows for, or max_trial_time is set too short (moodcross check-net shows the "
-              "derived one)", file=sys.stderr)
+    message = timeout_warning(share[0], share[1], spec.max_trial_time)
+    if message:
+        print(message, file=sys.stderr)
+
+
+def timeout_warning(av_share: float, human_share: float, limit: float) -> str | None:
+    """The warning for shares of trials that ended with the AV / the human car unfinished,
+    naming the car (or both) above TIMEOUT_WARNING and what makes that car slow."""
+    av, human = av_share > TIMEOUT_WARNING, human_share > TIMEOUT_WARNING
+    if not (av or human):
+        return None
+    if av and human:
+        who = (f"{100 * av_share:.1f}% of trials ended with the AV and {100 * human_share:.1f}% "
+               "with the human car still driving")
+    elif av:
+        who = (f"{100 * av_share:.1f}% of trials ended with the AV still driving (the human "
+               f"car: {100 * human_share:.1f}%)")
+    else:
+        who = (f"{100 * human_share:.1f}% of trials ended with the human car still driving "
+               f"(the AV: {100 * av_share:.1f}%)")
+    causes = [c for c, on in (("the AV's actions are too slow for it (SLOW, BRAKE waits)", av),
+                              ("the driver is slower than the limit allows for", human)) if on]
+    return (f"moodcross: warning: {who} at the {limit:g} s limit (left out of the completion "
+            f"times): {' and '.join(causes)}, or max_trial_time is set too short (moodcross "
+            "check-net shows the derived one)")
 
 
 def _run_participants(config: StudyConfig, settings: RunSettings, run_dir: Path,
@@ -314,14 +333,14 @@ def settings_from_cli(args) -> tuple[StudyConfig, RunSettings]:
     # a relative file (e.g. a replay CSV) means the same file from any working directory;
     # only parameters the driver declares as paths are paths
     params = resolve_driver_paths(driver, params, Path.cwd())
+    from moodcross.cli import network_overrides
+
     net = args.net
     if net is not None and looks_like_path(net):
         net = str(Path(net).expanduser().absolute())
     config = apply_overrides(config, participants=args.participants, seed=args.seed,
-                             network_spec=net,
-                             network_av_route=tuple(args.av_route) if args.av_route else None,
-                             network_human_route=tuple(args.human_route)
-                             if args.human_route else None, driver_name=args.driver,
+                             network_spec=net, **network_overrides(args),
+                             driver_name=args.driver,
                              driver_params=params or None)
     settings = RunSettings(workers=args.workers if args.workers is not None else 0,
                            backend=args.backend or "process", ray_address=args.ray_address,
