@@ -21,8 +21,9 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 
-class DriverError(Exception):
-    """A user mistake about drivers: unknown name, bad parameter, unreadable replay file."""
+class DriverError(ValueError):
+    """A user mistake about drivers: unknown name, bad parameter, unreadable replay file (a
+    `ValueError`: an env's bad argument is caught by `except ValueError`)."""
 
 
 class NonFiniteCommand(DriverError):

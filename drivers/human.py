@@ -27,6 +27,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from drivers.base import BRAKE, DriverCommand, DriverError, DriverView, Mood
+from drivers.files import DATA_LIMIT, file_problem
 from drivers.params import param, parse_params
 
 EXAMPLE_KEYS = Path(str(resources.files("drivers") / "data" / "example_keys.csv"))
@@ -91,6 +92,9 @@ class ScriptedKeys:
 
 
 def _read_timeline(path: Path) -> tuple[tuple[float, str, str], ...]:
+    problem = file_problem(path, DATA_LIMIT)
+    if problem:
+        raise DriverError(f"input file {path}: cannot be read (it {problem})")
     try:
         text = path.read_text(encoding="utf-8-sig")
     except FileNotFoundError:

@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from drivers.base import BRAKE, DriverCommand, DriverError, DriverView, Mood
+from drivers.files import DATA_LIMIT, file_problem
 from drivers.params import param, parse_params
 
 EXAMPLE_REPLAY = Path(str(resources.files("drivers") / "data" / "example_replay.csv"))
@@ -65,6 +66,9 @@ def _command(speed: float) -> DriverCommand:
 def read_recording(path: Path) -> Recording:
     """Parse and check a replay CSV; `DriverError` names the file and line of a problem."""
     path = Path(path)
+    problem = file_problem(path, DATA_LIMIT)
+    if problem:
+        raise DriverError(f"replay file {path}: cannot be read (it {problem})")
     try:
         text = path.read_text(encoding="utf-8-sig")  # "-sig": a BOM (Excel) is no header
     except FileNotFoundError:

@@ -4,23 +4,25 @@ mistake (each package's one error class) becomes one line on stderr and exit sta
 from __future__ import annotations
 
 import argparse
+import errno
 import os
 import sys
 from collections.abc import Sequence
 from typing import NoReturn
 
-from drivers.base import DriverError
-from sumo_net.errors import NetworkError
-
 # Each package's one error class, looked up only if that package was imported: an error
 # class of a module that never loaded cannot have been raised, and check-net should not pay
-# for importing torch or matplotlib.
-_ERROR_CLASSES = (("av_agent", "AgentError"), ("moodcross.errors", "MoodcrossError"),
+# for importing torch or matplotlib. Nothing heavy is imported at module level either, so a
+# Ctrl-C in the first moments already meets main()'s handler.
+_ERROR_CLASSES = (("sumo_net.errors", "NetworkError"), ("drivers.base", "DriverError"),
+                  ("av_agent", "AgentError"), ("moodcross.errors", "MoodcrossError"),
                   ("moodcross.analysis.report", "ReportError"))
+# the disk, not the code: one line, no traceback
+_DISK_ERRORS = (errno.ENOSPC, errno.EDQUOT, errno.EROFS)
 
 
 def _is_user_error(exc: BaseException) -> bool:
-    classes: list[type[BaseException]] = [NetworkError, DriverError]
+    classes: list[type[BaseException]] = []
     for module, name in _ERROR_CLASSES:
         found = getattr(sys.modules.get(module), name, None)
         if isinstance(found, type):
@@ -197,12 +199,24 @@ def _attach_route_values(argv: Sequence[str]) -> list[str]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:  # before a run's own handler is installed, or after it
+        print("moodcross: interrupted", file=sys.stderr)
+        return 130
+
+
+def _main(argv: Sequence[str] | None) -> int:
     argv = _attach_route_values(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
     args.argv = ["moodcross", *(sys.argv[1:] if argv is None else argv)]
     try:
         return int(args.func(args))
     except Exception as exc:
+        if isinstance(exc, OSError) and exc.errno in _DISK_ERRORS:
+            print(f"moodcross: error: {exc.filename or 'a file'}: cannot write: "
+                  f"{exc.strerror}", file=sys.stderr)
+            return 2
         if not _is_user_error(exc):
             raise
         code = getattr(exc, "exit_code", None)  # a run stopped by a signal: 128 + signal
@@ -214,9 +228,6 @@ def main(argv: Sequence[str] | None = None) -> int:
             sys.stderr.flush()
             os._exit(code)
         return int(code or 2)
-    except KeyboardInterrupt:
-        print("moodcross: interrupted", file=sys.stderr)
-        return 130
 
 
 if __name__ == "__main__":

@@ -270,6 +270,8 @@ def parse_config(text: str, *, source: str = "config.toml",
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{source}: invalid TOML: {exc}") from None
+    except RecursionError:
+        raise ConfigError(f"{source}: invalid TOML: nested too deeply") from None
     return config_from_data(data, source=source, base_dir=base_dir)
 
 
@@ -319,7 +321,12 @@ def load_config(path: Path | str | None) -> StudyConfig:
     """The StudyConfig in a TOML file; None gives the defaults."""
     if path is None:
         return StudyConfig()
+    from drivers.files import file_problem
+
     path = Path(path)
+    problem = file_problem(path)
+    if problem:
+        raise ConfigError(f"{path}: cannot read configuration file: it {problem}")
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:

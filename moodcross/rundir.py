@@ -34,9 +34,12 @@ _TOP = {MARKER, "config.toml", "manifest.json", "parts", "checkpoints", "trials.
 _INSIDE = {
     "parts": re.compile(r"p\d{3,}\.(trials\.csv|decisions\.csv|done)(\.tmp)?"),
     "checkpoints": re.compile(r"p\d{3,}\.pt(\.tmp)?"),
-    "report": re.compile(r"[\w.-]+\.(png|json|md|csv)(\.tmp)?"),
-    "tmp": re.compile(r"\d+"),  # one scratch folder per worker, named by its pid
 }
+# report/: the two files a report always has, and the figures its own stats.json lists
+_REPORT = {"stats.json", "report.md"}
+# tmp/<pid>/moodcross-<random>/: a worker's simulation scratch files (sumo_net.world)
+_TMP_WORLD = re.compile(r"moodcross-\w+")
+_TMP_FILE = re.compile(r"[\w.-]+\.xml")
 
 
 def is_run_dir(path: Path) -> bool:
@@ -52,17 +55,63 @@ def is_run_dir(path: Path) -> bool:
 
 
 def foreign_entry(out: Path) -> Path | None:
-    """The first entry in `out` (or in its moodcross subfolders) that moodcross did not write."""
+    """The first entry in `out`, at any depth, that moodcross did not write (None: none).
+    Names are matched exactly, so a user's notes in report/ or a folder in parts/ is found."""
     for entry in sorted(out.iterdir()):
-        if entry.name.removesuffix(".tmp") not in _TOP:
+        name = entry.name.removesuffix(".tmp")
+        if name not in _TOP:
             return entry
-        if entry.is_dir() and entry.name in _INSIDE:
-            for inner in sorted(entry.iterdir()):
-                if not _INSIDE[entry.name].fullmatch(inner.name) or (
-                        inner.is_dir() and entry.name != "tmp"):
+        folder = entry.is_dir() and not entry.is_symlink()
+        if name in ("parts", "checkpoints", "report", "tmp") and not folder:
+            return entry  # moodcross makes these as folders
+        if not folder:
+            continue
+        if name in _INSIDE:
+            found = next((e for e in sorted(entry.iterdir())
+                          if not (_INSIDE[name].fullmatch(e.name) and _is_file(e))), None)
+        elif name == "report":
+            allowed = _report_names(entry)
+            found = next((e for e in sorted(entry.iterdir())
+                          if e.name.removesuffix(".tmp") not in allowed or not _is_file(e)),
+                         None)
+        elif name == "tmp":
+            found = _foreign_tmp(entry)
+        else:
+            found = entry
+        if found is not None:
+            return found
+    return None
+
+
+def _is_file(path: Path) -> bool:
+    return path.is_symlink() or path.is_file()  # a link is removed, never followed
+
+
+def _report_names(report: Path) -> set[str]:
+    try:
+        listed = json.loads((report / "stats.json").read_text(encoding="utf-8")).get("figures")
+    except (OSError, ValueError, AttributeError):
+        listed = None
+    names = set(_REPORT)
+    if not isinstance(listed, dict):  # a report cut short before its stats.json
+        from moodcross.analysis.figures import FIGURE_FILES
+
+        listed = FIGURE_FILES
+    if isinstance(listed, dict):
+        names |= {v for v in listed.values() if isinstance(v, str) and "/" not in v}
+    return names
+
+
+def _foreign_tmp(tmp: Path) -> Path | None:
+    for worker in sorted(tmp.iterdir()):  # one scratch folder per worker, named by its pid
+        if not worker.name.isdigit() or worker.is_symlink() or not worker.is_dir():
+            return worker
+        for world in sorted(worker.iterdir()):
+            if not _TMP_WORLD.fullmatch(world.name) or world.is_symlink() or not world.is_dir():
+                return world
+            for inner in sorted(world.iterdir()):
+                if not (_TMP_FILE.fullmatch(inner.name) and _is_file(inner)):
                     return inner
-        elif entry.is_dir():
-            return entry
     return None
 
 
@@ -237,7 +286,11 @@ def check_inputs(run_dir: Path, now: dict[str, dict[str, str]]) -> None:
     """Refuse a resume whose input files' content changed since the run started."""
     before = read_manifest(run_dir).get("inputs")
     if not isinstance(before, dict):
-        return  # a run directory from before inputs were recorded
+        # without the recorded hashes nothing shows whether the finished participants ran on
+        # the same network and replay files as the ones still to run
+        raise MoodcrossError(f"{run_dir}: cannot resume: manifest.json with the input files' "
+                             "recorded hashes is missing or damaged, so a changed network or "
+                             "replay file would go unnoticed; start afresh with --force")
     for role, old in before.items():
         new = now.get(role)
         if new is None or not isinstance(old, dict):

@@ -149,34 +149,40 @@ def run_study(config: StudyConfig, settings: RunSettings, *, report: bool = Fals
 def _execute(config: StudyConfig, settings: RunSettings, out: Path,
              inputs: dict[str, dict[str, str]], report: bool, spec: NetworkSpec,
              progress: Callable[[int], None] | None) -> Path:
-    try:
-        run_dir = rundir.prepare(out, config, resume=settings.resume, force=settings.force,
-                                 config_file=settings.config_file)
-        if settings.resume:
-            rundir.check_inputs(run_dir, inputs)
-            for p in range(config.participants):  # a damaged part file fails here, untouched
-                counts(run_dir, p)
-        rundir.clean_tmp(run_dir)
-        before = rundir.read_manifest(run_dir)
-        started = time.time()
-        rundir.write_manifest(
-            run_dir, status="running", seed=config.seed, participants=config.participants,
-            started=before.get("started", _stamp(started)), backend=settings.backend,
-            workers=settings.worker_count(), command=list(settings.command) or sys.argv,
-            cwd=os.getcwd(), commit=_commit(), versions=versions(), inputs=inputs,
-            junction_control=spec.junction_control, network_warnings=list(spec.warnings))
-    except OSError as exc:
-        raise MoodcrossError(f"{exc.filename or out}: cannot use as run directory: "
-                             f"{exc.strerror or exc}") from None
-    wall = before.get("wall_s", 0.0)
-
-    def end(status: str, **extra: object) -> None:
-        ended = time.time()
-        rundir.write_manifest(run_dir, status=status, ended=_stamp(ended),
-                              wall_s=round(wall + ended - started, 3), **extra)
-
+    # the handlers are installed before the run directory is touched, so a Ctrl-C at any
+    # moment is one line, and once the manifest says `running` it never stays so
     with StopSignals() as stop:
         try:
+            run_dir = rundir.prepare(out, config, resume=settings.resume,
+                                     force=settings.force, config_file=settings.config_file)
+            if settings.resume:
+                for p in range(config.participants):  # a damaged part file fails here
+                    counts(run_dir, p)
+                rundir.check_inputs(run_dir, inputs)
+            rundir.clean_tmp(run_dir)
+            before = rundir.read_manifest(run_dir)
+        except OSError as exc:
+            raise MoodcrossError(f"{exc.filename or out}: cannot use as run directory: "
+                                 f"{exc.strerror or exc}") from None
+        started = time.time()
+        wall = before.get("wall_s", 0.0)
+
+        def end(status: str, **extra: object) -> None:
+            ended = time.time()
+            try:
+                rundir.write_manifest(run_dir, status=status, ended=_stamp(ended),
+                                      wall_s=round(wall + ended - started, 3), **extra)
+            except OSError:
+                pass  # a full or read-only disk: the error itself is what the user sees
+
+        try:
+            rundir.write_manifest(
+                run_dir, status="running", seed=config.seed, participants=config.participants,
+                started=before.get("started", _stamp(started)), backend=settings.backend,
+                workers=settings.worker_count(), command=list(settings.command) or sys.argv,
+                cwd=os.getcwd(), commit=_commit(), versions=versions(), inputs=inputs,
+                junction_control=spec.junction_control, network_warnings=list(spec.warnings))
+            stop.on_abort = lambda: end("interrupted", resume=resume_command(run_dir))
             _run_participants(config, settings, run_dir, stop, progress)
             merge_parts(run_dir, config.participants)
             _warn_timeouts(run_dir, spec)
@@ -191,11 +197,17 @@ def _execute(config: StudyConfig, settings: RunSettings, out: Path,
                 f"{exc}: {done} of {config.participants} participants finished, every "
                 f"finished trial is kept; continue with `{resume_command(run_dir)}`",
                 exc.exit_code) from None
+        except OSError as exc:  # a full disk, a folder made read-only during the run
+            message = f"{exc.filename or run_dir}: cannot write: {exc.strerror or exc}"
+            end("failed", error=message)
+            raise MoodcrossError(f"{message}; every trial written before is kept: free space, "
+                                 f"then `{resume_command(run_dir)}`") from None
         except BaseException as exc:
             if rundir.read_manifest(run_dir).get("status") == "running":
                 end("failed", error=str(exc).splitlines()[0] if str(exc) else repr(exc))
             raise
         finally:
+            stop.on_abort = lambda: None
             rundir.clean_tmp(run_dir)
     return run_dir
 

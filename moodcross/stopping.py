@@ -39,13 +39,15 @@ class StopSignals:
 
     The first signal sets `signum`; while `raise_now` is set it also raises RunInterrupted
     where the main thread is (outside the worker phase there is nothing to drain). A second
-    signal calls `on_second` (kill the workers) and exits with 128 + signal.
+    signal calls `on_second` (kill the workers), then `on_abort` (record the run as
+    interrupted: the manifest must not stay at `running`) and exits with 128 + signal.
     """
 
     def __init__(self) -> None:
         self.signum: int | None = None
         self.raise_now = True
         self.on_second: Callable[[], None] = lambda: None
+        self.on_abort: Callable[[], None] = lambda: None
         self._saved: dict[int, object] = {}
 
     @property
@@ -71,6 +73,7 @@ class StopSignals:
         if self.signum is not None:
             try:
                 self.on_second()
+                self.on_abort()
             finally:
                 os.write(2, f"moodcross: {signal.Signals(signum).name} again: stopped at "
                             "once\n".encode())

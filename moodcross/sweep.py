@@ -126,8 +126,13 @@ def _set(data: dict[str, Any], key: str, value: Any) -> None:
 
 def load_sweep(path: Path | str) -> list[Combination]:
     """Every combination of a sweep file's axes, in file order (the last axis varies fastest)."""
+    from drivers.files import file_problem
+
     path = Path(path)
     source = str(path)
+    problem = file_problem(path)
+    if problem:
+        raise SweepError(f"{source}: cannot read sweep file: it {problem}")
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
@@ -136,6 +141,8 @@ def load_sweep(path: Path | str) -> list[Combination]:
         raise SweepError(f"{source}: cannot read sweep file: {exc}") from None
     except tomllib.TOMLDecodeError as exc:
         raise SweepError(f"{source}: invalid TOML: {exc}") from None
+    except RecursionError:
+        raise SweepError(f"{source}: invalid TOML: nested too deeply") from None
     unknown = [k for k in data if k not in FILE_KEYS]
     if unknown:
         raise SweepError(f"{source}: unknown key {unknown[0]!r}; valid keys: "

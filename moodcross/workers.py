@@ -4,6 +4,7 @@ already on disk); a participant that never started is left for the resume, not f
 
 from __future__ import annotations
 
+import errno
 import logging
 import multiprocessing as mp
 import os
@@ -29,6 +30,7 @@ from moodcross.session import ParticipantFailed, ResumingWriter, run_participant
 from moodcross.stopping import StopSignals, init_worker, kill_now, terminate
 
 _messages = None  # set in each worker process by _init
+_DISK_FULL = (errno.ENOSPC, errno.EDQUOT, errno.EROFS)
 
 
 @dataclass(frozen=True)
@@ -71,11 +73,15 @@ def participant_job(config: StudyConfig, participant: int, run_dir: str) -> Fail
                                     f"sys.exit({exc.code!r})")
     except Exception as exc:  # reported per participant; the other participants go on
         cause = exc.__cause__ if isinstance(exc, ParticipantFailed) else exc
-        user = isinstance(cause, MoodcrossError) or type(cause).__module__.startswith(
+        full = isinstance(cause, OSError) and cause.errno in _DISK_FULL
+        user = full or isinstance(cause, MoodcrossError) or type(cause).__module__.startswith(
             ("sumo_net", "drivers", "av_agent"))
         detail = "" if user else "".join(traceback.format_exception(cause))
         message = str(exc) if isinstance(exc, ParticipantFailed) else \
             f"participant {participant}: {type(exc).__name__}: {exc}"
+        if full:  # the disk, not the code: no traceback
+            message = (f"participant {participant}: cannot write "
+                       f"{getattr(cause, 'filename', None) or run}: {cause.strerror}")
         return Failure(participant, message, detail)
     finally:
         if writer is not None:

@@ -12,6 +12,7 @@ from gymnasium.error import ClosedEnvironmentError, InvalidAction, ResetNeeded
 
 from drivers.base import Mood
 from drivers.registry import load_driver
+from sumo_net.arguments import check_bool, check_network, check_params, check_seed, check_str
 from sumo_net.env_worker import RemoteTrial, open_trial
 from sumo_net.errors import NetworkError
 from sumo_net.spec import NetworkSpec
@@ -149,6 +150,13 @@ class CrossingEnv(gym.Env):
         simulation: str = "auto",
     ) -> None:
         self._closed = True  # until the simulation is open: close() and __del__ are no-ops
+        check_network(network)
+        for name, value in (("driver", driver), ("brake_wait_from", brake_wait_from),
+                            ("reward_mode", reward_mode), ("simulation", simulation)):
+            check_str(name, value)
+        check_params("driver_params", driver_params)
+        music_aware = check_bool("music_aware", music_aware)
+        driver_seed = check_seed("driver_seed", driver_seed)
         check_brake_wait_from(brake_wait_from)
         if reward_mode not in REWARD_MODES:
             raise NetworkError(f"reward_mode must be one of {', '.join(REWARD_MODES)} "

@@ -22,6 +22,7 @@ process or in a worker, as for `CrossingEnv` (`simulation`).
 from __future__ import annotations
 
 import warnings
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -31,6 +32,7 @@ from pettingzoo import ParallelEnv
 
 from drivers.base import BRAKE as HUMAN_BRAKE
 from drivers.base import DriverCommand
+from sumo_net.arguments import check_bool, check_network, check_speed, check_str
 from sumo_net.env import REWARD_MODES, action_index, mood_option, observation, observation_space
 from sumo_net.env_worker import RemoteTrial, open_trial
 from sumo_net.errors import NetworkError
@@ -50,6 +52,11 @@ class CrossingParallelEnv(ParallelEnv):
                  reverse_speed: float = 2.0, brake_wait_from: str = "stop",
                  render_mode: str | None = None, simulation: str = "auto") -> None:
         self._trial: Any = None
+        check_network(network)
+        for name, value in (("reward_mode", reward_mode), ("brake_wait_from", brake_wait_from),
+                            ("simulation", simulation)):
+            check_str(name, value)
+        music_aware = check_bool("music_aware", music_aware)
         if reward_mode not in REWARD_MODES:
             raise NetworkError(f"reward_mode must be one of {', '.join(REWARD_MODES)} "
                                f"(got {reward_mode!r})")
@@ -58,8 +65,10 @@ class CrossingParallelEnv(ParallelEnv):
         self.spec_net = spec = network_spec(network)
         self.reward_mode, self.render_mode = reward_mode, render_mode
         self.metadata = {**self.metadata, "render_fps": round(1.0 / spec.step_length)}
-        speed = spec.human.max_speed if forward_speed is None else float(forward_speed)
-        self._commands = (DriverCommand.forward(speed), DriverCommand.reverse(reverse_speed),
+        top = spec.human.max_speed
+        speed = top if forward_speed is None else check_speed("forward_speed", forward_speed, top)
+        back = check_speed("reverse_speed", reverse_speed, top)  # a magnitude: never < 0
+        self._commands = (DriverCommand.forward(speed), DriverCommand.reverse(back),
                           HUMAN_BRAKE)
         self.possible_agents = ["av", "human"]
         self.agents: list[str] = []
@@ -109,6 +118,9 @@ class CrossingParallelEnv(ParallelEnv):
             raise ClosedEnvironmentError("step() called after close()")
         if not self.agents:
             raise ResetNeeded("step() called before reset() or after the episode ended")
+        if not isinstance(actions, Mapping):
+            raise ValueError("actions must be a dict of each agent's action, e.g. "
+                             f"{{'av': 0, 'human': 0}} (got {actions!r})")
         missing = [a for a in self.agents if a not in actions]
         if missing:
             raise ValueError(f"actions lack agent(s) {', '.join(missing)}")

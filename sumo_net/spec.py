@@ -19,6 +19,7 @@ from typing import Any
 
 import sumolib
 
+from drivers.files import TEXT_LIMIT, file_problem
 from sumo_net import timing
 from sumo_net.errors import NetworkError
 from sumo_net.geometry import RoutePath, conflict_geometry, route_path
@@ -174,6 +175,9 @@ def load_network(
         raise NetworkError(f"{path}: file not found")
     if path.is_dir():
         raise NetworkError(f"{path}: is a folder; give a spec .toml or a .net.xml")
+    problem = file_problem(path, None if path.name.endswith(".net.xml") else TEXT_LIMIT)
+    if problem:
+        raise NetworkError(f"{path}: cannot read: it {problem}")
     if path.name.endswith(".net.xml"):
         if not av_route or not human_route:
             raise NetworkError(f"{path}: a bare .net.xml needs --av-route and --human-route")
@@ -184,6 +188,8 @@ def load_network(
             raw = tomllib.loads(path.read_text(encoding="utf-8"))
         except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
             raise NetworkError(f"{path}: invalid TOML: {exc}") from None
+        except RecursionError:
+            raise NetworkError(f"{path}: invalid TOML: nested too deeply") from None
         except OSError as exc:
             raise NetworkError(f"{path}: cannot read: {exc.strerror or exc}") from None
         if av_route:
@@ -201,6 +207,9 @@ def _build(path: Path, raw: Mapping[str, Any]) -> NetworkSpec:
     net_file = (path.parent / str(raw["net"])).resolve()
     route_file = (path.parent / str(raw["routes"])).resolve() if raw.get("routes") else None
     for f in (net_file, route_file):
+        problem = None if f is None else file_problem(f, None)
+        if problem:
+            raise NetworkError(f"{where}: cannot read {f}: it {problem}")
         if f is not None and not f.is_file():
             raise NetworkError(f"{where}: file not found: {f}")
     if route_file is not None:

@@ -116,12 +116,14 @@ class World:
                 "vectorization_mode='async')")
         self.spec = spec
         self.dt = spec.step_length
-        self._tmp = tempfile.TemporaryDirectory(prefix="moodcross-")
+        self._tmp = tempfile.TemporaryDirectory(prefix="moodcross-", dir=_scratch_root())
         additional = Path(self._tmp.name) / "cars.add.xml"
         additional.write_text(_additional_xml(spec), encoding="utf-8")
-        background = ["-r", str(spec.route_file)] if spec.route_file else []
+        net = _sumo_path(spec.net_file, Path(self._tmp.name) / "net.net.xml")
+        background = ["-r", _sumo_path(spec.route_file, Path(self._tmp.name) / "bg.rou.xml")] \
+            if spec.route_file else []
         self._args = [
-            "-n", str(spec.net_file), *background, "--additional-files", str(additional),
+            "-n", net, *background, "--additional-files", str(additional),
             "--step-length", repr(spec.step_length),
             "--collision.check-junctions", "true", "--collision.action", "warn",
             "--collision.mingap-factor", "0", "--time-to-teleport", "-1",
@@ -310,6 +312,34 @@ class World:
                 and -av.vtype.width - margin < hu_d < self._clear[1] + margin):
             return False
         return footprints_overlap(footprint(AV, av.vtype), footprint(HUMAN, hu.vtype))
+
+
+def _scratch_root() -> str:
+    """An absolute temporary folder whose path SUMO reads as one file: SUMO splits its file
+    options at commas and expands a leading `~` (a run directory named `r,1` or `~` holds
+    the workers' scratch folders)."""
+    candidates = [tempfile.gettempdir(), os.environ.get("TMPDIR", ""), "/tmp", "/var/tmp",
+                  os.getcwd()]
+    for folder in candidates:
+        if folder and "," not in os.path.abspath(folder) and os.path.isdir(folder):
+            return os.path.abspath(folder)
+    raise NetworkError(f"no temporary folder without a comma in its path (SUMO splits file "
+                       f"names at commas): {tempfile.gettempdir()!r}; set TMPDIR")
+
+
+def _sumo_path(path: Path, alias: Path) -> str:
+    """`path` as SUMO must be given it: absolute (never a leading `~`), and, if it holds a
+    comma, through a comma-free link `alias` in the scratch folder (SUMO would split it)."""
+    full = os.path.abspath(path)
+    if "," not in full:
+        return full
+    try:
+        os.symlink(full, alias)
+    except OSError:  # no symlinks (Windows without the privilege): a copy reads the same
+        import shutil
+
+        shutil.copyfile(full, alias)
+    return str(alias)
 
 
 def _close_quietly() -> None:
