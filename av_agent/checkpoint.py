@@ -43,12 +43,28 @@ def save(pair: LearnerPair, path: Path) -> None:
 
 
 def load(cls: type[LearnerPair], path: Path) -> LearnerPair:
+    """The pair saved at `path`; `AgentError` names the file of anything that is not an
+    intact checkpoint (weights_only loading: a tampered file can run no code)."""
     try:
         raw: dict[str, Any] = torch.load(path, weights_only=True)
     except FileNotFoundError:
         raise AgentError(f"no checkpoint at {path}") from None
+    except Exception as exc:  # torch raises UnpicklingError, RuntimeError, EOFError, ...
+        raise AgentError(f"{path}: not a readable checkpoint (damaged or not a torch file: "
+                         f"{type(exc).__name__})") from None
     if not isinstance(raw, dict) or raw.get("format") != FORMAT:
         raise AgentError(f"{path} is not a LearnerPair checkpoint (format {FORMAT!r})")
+    try:
+        return _restore(cls, raw)
+    except AgentError as exc:
+        raise AgentError(f"{path}: damaged checkpoint: {exc}") from None
+    except Exception as exc:  # a missing key, a tensor of the wrong shape or type, ...
+        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+        raise AgentError(f"{path}: damaged checkpoint ({type(exc).__name__}"
+                         f"{': ' + reason[:200] if reason else ''})") from None
+
+
+def _restore(cls: type[LearnerPair], raw: dict[str, Any]) -> LearnerPair:
     pair = cls(AgentConfig.from_dict(raw["config"]), raw["seed"])
     t = pair.trainer
     # In-place copies: the trainer and the acting code hold views of these buffers.

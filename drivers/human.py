@@ -109,7 +109,8 @@ def _read_timeline(path: Path) -> tuple[tuple[float, str, str], ...]:
     events: list[tuple[float, str, str]] = []
     for line, row in rows[1:]:
         if len(row) < 3:
-            raise DriverError(f"{path}:{line}: expected time,key,event (got {','.join(row)!r})")
+            raise DriverError(f"{path}:{line}: expected time,key,event (got {len(row)} "
+                              "column(s))")
         try:
             t = float(row[0])
         except ValueError:

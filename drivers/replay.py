@@ -89,9 +89,10 @@ def read_recording(path: Path) -> Recording:
     names = [h.strip().lower() for h in header]
     if "time" not in names or not ({"position", "speed"} & set(names)):
         missing = "time" if "time" not in names else "position or speed"
+        # the file's own text is not echoed: it may be any file, given by mistake
         raise DriverError(
-            f"{path}:{header_line}: missing column {missing!r} in header "
-            f"{','.join(header)!r}; expected time and position or speed"
+            f"{path}:{header_line}: not a replay file: its header has no column {missing!r} "
+            f"(expected a header 'time,position' or 'time,speed')"
         )
     column = "position" if "position" in names else "speed"
     ti, vi = names.index("time"), names.index(column)
@@ -107,10 +108,11 @@ def read_recording(path: Path) -> Recording:
                 value = float(row[i])
             except ValueError:
                 raise DriverError(
-                    f"{path}:{line}: column {name!r} is not a number ({row[i].strip()!r})"
+                    f"{path}:{line}: column {name!r} is not a number ({row[i].strip()[:20]!r})"
                 ) from None
             if not math.isfinite(value):
-                raise DriverError(f"{path}:{line}: column {name!r} is not finite ({row[i]!r})")
+                raise DriverError(f"{path}:{line}: column {name!r} is not finite "
+                                  f"({row[i].strip()[:20]!r})")
             limit = MAX_SPEED if name == "speed" else MAX_VALUE
             if abs(value) > limit:
                 raise DriverError(f"{path}:{line}: column {name!r} is out of range ({value:g};"
@@ -160,6 +162,11 @@ class ReplayDriver:
     def reset(self, *, mood: Mood, rng: np.random.Generator) -> None:
         Mood.parse(mood)
         self._origin = None
+
+    def check_step(self, dt: float) -> None:
+        """Refuse a recording whose rows are not `dt` apart (called before a run writes
+        anything, and again at the first step)."""
+        self._check_dt(dt)
 
     def _check_dt(self, dt: float) -> None:
         rec = self.recording

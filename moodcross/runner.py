@@ -41,7 +41,7 @@ from moodcross.progress import Progress
 from moodcross.records import is_done, merge_parts
 from moodcross.session import study_network
 from moodcross.stopping import RunInterrupted, StopSignals
-from moodcross.workers import counts, run_processes, run_ray
+from moodcross.workers import check_ray_address, counts, run_processes, run_ray
 from sumo_net.spec import NetworkSpec
 
 MAX_TRIALS = 1_000_000  # a study's recorded trials (participants x blocks x trials_per_block)
@@ -136,9 +136,11 @@ def run_study(config: StudyConfig, settings: RunSettings, *, report: bool = Fals
     spec = study_network(config)  # a bad network fails here, in one line, before any worker
     for warning in spec.warnings:
         print(f"moodcross: warning: {spec.name}: {warning}", file=sys.stderr)
-    _validate_driver(config)
+    _validate_driver(config, spec.step_length)
     inputs = rundir.hash_inputs(input_files(config))
     _check_size(config, settings)
+    if settings.backend == "ray" and settings.ray_address:
+        check_ray_address(settings.ray_address)  # in seconds, before the run directory
     out = settings.out if settings.out is not None else default_out(config)
     try:
         return _execute(config, settings, out, inputs, report, spec, progress)
@@ -283,12 +285,16 @@ def _write_report(run_dir: Path, end) -> None:
         raise
 
 
-def _validate_driver(config: StudyConfig) -> None:
+def _validate_driver(config: StudyConfig, step_length: float) -> None:
     import numpy as np
 
     from drivers.registry import make_driver
 
-    make_driver(config.driver.name, dict(config.driver.params), np.random.default_rng(0))
+    driver = make_driver(config.driver.name, dict(config.driver.params),
+                         np.random.default_rng(0))
+    check_step = getattr(driver, "check_step", None)  # e.g. a replay recorded at another step
+    if callable(check_step):
+        check_step(step_length)
 
 
 def _stamp(t: float) -> str:
@@ -332,6 +338,8 @@ def settings_from_cli(args) -> tuple[StudyConfig, RunSettings]:
                              network_human_route=tuple(args.human_route)
                              if args.human_route else None, driver_name=args.driver,
                              driver_params=params or None)
+    if args.resume:
+        _check_resumed_code(config.driver.name, args.driver, Path(args.out))
     settings = RunSettings(workers=args.workers if args.workers is not None else 0,
                            backend=args.backend or "process", ray_address=args.ray_address,
                            out=Path(args.out) if args.out else None, resume=args.resume,
@@ -339,6 +347,21 @@ def settings_from_cli(args) -> tuple[StudyConfig, RunSettings]:
                            config_file=Path(args.config) if args.config else None,
                            command=tuple(getattr(args, "argv", None) or sys.argv))
     return config, settings
+
+
+def _check_resumed_code(driver: str, named: str | None, out: Path) -> None:
+    """A resume imports the recorded driver's module and runs it: code that is not an
+    installed plugin runs only if the command line names it again (a run directory received
+    from someone else must not run their code unasked)."""
+    from importlib.metadata import entry_points
+
+    if ":" not in driver or named == driver:
+        return
+    if driver in {ep.value.replace(" ", "") for ep in entry_points(group="moodcross.drivers")}:
+        return
+    raise ConfigError(f"{out}: its configuration names the driver {driver!r}, code that is not "
+                      "an installed driver plugin; --resume imports and runs it only if you "
+                      f"name it again: add --driver {driver} (resume only runs you trust)")
 
 
 def run_from_cli(args) -> int:

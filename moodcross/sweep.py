@@ -66,12 +66,17 @@ def _range(source: str, key: str, spec: dict[str, Any]) -> list[Any]:
     numbers = (start, stop, step)
     if any(isinstance(v, bool) or not isinstance(v, int | float) for v in numbers):
         raise SweepError(f"{source}: axis {key!r}: from, to and step must be numbers")
+    if not all(math.isfinite(v) for v in numbers):
+        raise SweepError(f"{source}: axis {key!r}: from, to and step must be finite numbers "
+                         f"(got from={start}, to={stop}, step={step})")
     if step <= 0 or stop < start:
         raise SweepError(f"{source}: axis {key!r}: need step > 0 and to >= from "
                          f"(got from={start}, to={stop}, step={step})")
-    count = math.floor((stop - start) / step + 1e-9) + 1
-    if count > MAX_RUNS:
-        raise SweepError(f"{source}: axis {key!r} has {count} values (more than {MAX_RUNS})")
+    span = (stop - start) / step  # inf for a tiny step over a huge range
+    if not span < MAX_RUNS:
+        raise SweepError(f"{source}: axis {key!r} has {span + 1:.0f} values (more than "
+                         f"{MAX_RUNS})")
+    count = math.floor(span + 1e-9) + 1
     if all(isinstance(v, int) for v in numbers):
         return list(range(start, stop + 1, step))
     # floats: computed from the index (no accumulated error), rounded to 12 significant digits

@@ -169,6 +169,28 @@ def participant_rows(config: StudyConfig, participant: int) -> tuple[list, list,
         return sink.trials, sink.decisions, path.read_bytes()
 
 
+RAY_CONNECT_S = 5.0
+"""How long a cluster's address may take to answer before the run is refused (Ray itself
+keeps retrying an address where nothing listens for more than a minute)."""
+
+
+def check_ray_address(address: str) -> None:
+    """Refuse at once a `host:port` (or `ray://host:port`) where nothing listens; `auto` and
+    other forms are left to Ray."""
+    import socket
+
+    host, sep, port = address.removeprefix("ray://").rpartition(":")
+    if not sep or not port.isdigit() or not host:
+        return
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=RAY_CONNECT_S).close()
+    except (OSError, ValueError) as exc:
+        raise MoodcrossError(f"--ray-address {address}: no Ray cluster answers there "
+                             f"({getattr(exc, 'strerror', None) or exc}); start one with "
+                             "`ray start --head`, or leave out --ray-address to start a local "
+                             "one") from None
+
+
 def run_ray(config: StudyConfig, pending: Sequence[int], run_dir: Path, settings: RunSettings,
             progress: Progress, stop: StopSignals) -> list[Failure]:
     try:
@@ -179,9 +201,15 @@ def run_ray(config: StudyConfig, pending: Sequence[int], run_dir: Path, settings
 
     started_here = not ray.is_initialized()
     if started_here:
-        ray.init(address=settings.ray_address, include_dashboard=False,
-                 num_cpus=None if settings.ray_address else settings.worker_count(),
-                 log_to_driver=False, logging_level=logging.ERROR)
+        try:
+            ray.init(address=settings.ray_address, include_dashboard=False,
+                     num_cpus=None if settings.ray_address else settings.worker_count(),
+                     log_to_driver=False, logging_level=logging.ERROR)
+        except Exception as exc:  # ConnectionError, a version mismatch, ...
+            lines = str(exc).strip().splitlines()
+            raise MoodcrossError(f"--ray-address {settings.ray_address or '(local)'}: cannot "
+                                 f"start or join Ray: {lines[0] if lines else type(exc).__name__}"
+                                 ) from None
     task = ray.remote(num_cpus=1, max_retries=0)(participant_rows)
     refs = {task.remote(config, p): p for p in pending}
     failures: list[Failure] = []

@@ -262,7 +262,8 @@ CASES: list[tuple[str, list[str], str, Callable[[Path], None] | None]] = [
     # -- replay files
     ("replay-missing", [*REPLAY, "file=gone.csv"], "gone.csv: not found", None),
     ("replay-empty", [*REPLAY, "file=replay_empty.csv"], "empty; expected a header", None),
-    ("replay-header", [*REPLAY, "file=replay_header.csv"], "missing column 'time'", None),
+    ("replay-header", [*REPLAY, "file=replay_header.csv"],
+     "not a replay file: its header has no column 'time'", None),
     ("replay-word", [*REPLAY, "file=replay_word.csv"], "column 'position' is not a number", None),
     ("replay-nan", [*REPLAY, "file=replay_nan.csv"], "column 'position' is not finite", None),
     ("replay-huge", [*REPLAY, "file=replay_huge.csv"], "column 'position' is out of range", None),

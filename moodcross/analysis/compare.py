@@ -9,6 +9,9 @@ figure per axis of the core effect, the participant-level gain with its 95% CI.
 from __future__ import annotations
 
 import csv
+import hashlib
+import json
+import re
 import tomllib
 from collections.abc import Sequence
 from pathlib import Path
@@ -187,11 +190,26 @@ def gain_figure(axis: str, axes: list[str], rows: list[dict[str, Any]]) -> Figur
     return fig
 
 
+MARKER = ".moodcross-comparison"
+"""In a folder compare made: the files it wrote there, with their hashes (JSON)."""
+
+
 def write_comparison(run_dirs: Sequence[Path], out: Path, reports_for: Sequence[Path] = ()
                      ) -> Path:
-    """Compare the runs into `out` (comparison.csv, comparison.md, gain_by_<axis>.png)."""
-    axes, rows = compare_rows(list(run_dirs), list(reports_for))
+    """Compare the runs into `out` (comparison.csv, comparison.md, gain_by_<axis>.png).
+
+    `out` is a new or empty folder, or one an earlier comparison made (its marker); there
+    only files that comparison wrote and nobody changed since are replaced or removed, and
+    any other file in the way is refused, named, before anything is written."""
     out = Path(out)
+    earlier = _check_out(out)
+    axes, rows = compare_rows(list(run_dirs), list(reports_for))
+    names = ["comparison.csv", "comparison.md"] + [
+        f"gain_by_{_file_part(a)}.png" for a in axes or ["run"]]
+    for name in names:
+        if (out / name).exists() and name not in earlier:
+            raise ReportError(f"{out / name}: exists and was not written by moodcross compare "
+                              "(or was changed since); refusing to replace it (move it away or choose another --out)")
     out.mkdir(parents=True, exist_ok=True)
     columns = list(rows[0])
     with (out / "comparison.csv").open("w", newline="", encoding="utf-8") as fh:
@@ -199,10 +217,46 @@ def write_comparison(run_dirs: Sequence[Path], out: Path, reports_for: Sequence[
         writer.writeheader()
         writer.writerows({k: _value(v) for k, v in r.items()} for r in rows)
     (out / "comparison.md").write_text(markdown(axes, rows), encoding="utf-8")
-    for old in out.glob("gain_by_*.png"):  # a figure of an axis no longer compared goes
-        old.unlink()
-    for axis in axes or ["run"]:
-        safe = axis.replace(".", "_")
+    for axis, name in zip(axes or ["run"], names[2:], strict=True):
         gain_figure(axis, [a for a in axes if a != axis] if axes else [], rows).savefig(
-            out / f"gain_by_{safe}.png", dpi=DPI)
+            out / name, dpi=DPI)
+    for stale in sorted(set(earlier) - set(names)):  # an axis no longer compared
+        (out / stale).unlink(missing_ok=True)
+    written = {n: _sha256(out / n) for n in names}
+    (out / MARKER).write_text(json.dumps({"format": MARKER.lstrip("."), "files": written},
+                                         indent=2) + "\n", encoding="utf-8")
     return out
+
+
+def _file_part(axis: str) -> str:
+    """An axis key as part of a file name: no separator or other character a path could
+    take for something else (a sweep axis may be any string)."""
+    return re.sub(r"[^A-Za-z0-9+-]+", "_", axis).strip("_") or "_"
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _check_out(out: Path) -> set[str]:
+    """The files an earlier comparison wrote into `out` and nobody changed since (they may
+    be replaced); refuse a file, or a non-empty folder compare did not make."""
+    if out.exists() and not out.is_dir():
+        raise ReportError(f"{out}: exists and is not a folder; give --out a folder")
+    if not out.is_dir() or not any(out.iterdir()):
+        return set()
+    try:
+        files = json.loads((out / MARKER).read_text(encoding="utf-8"))["files"]
+        if not isinstance(files, dict):
+            raise TypeError
+    except (OSError, ValueError, KeyError, TypeError):
+        raise ReportError(f"{out}: folder exists and was not made by moodcross compare (no "
+                          f"{MARKER}); refusing to write into it (choose a new or empty "
+                          "folder)") from None
+    unchanged = set()
+    for name, digest in files.items():
+        path = out / str(name)
+        if ("/" not in str(name) and path.is_file() and not path.is_symlink()
+                and _sha256(path) == digest):
+            unchanged.add(str(name))
+    return unchanged

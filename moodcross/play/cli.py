@@ -66,6 +66,10 @@ def play_from_cli(args: argparse.Namespace) -> int:
         network_human_route=tuple(args.human_route) if args.human_route else None,
         driver_params=params or None)
     spec = study_network(config)  # a bad network fails here, before any window opens
+    from drivers.human import HumanParams
+    from drivers.params import parse_params
+
+    parse_params(HumanParams, dict(config.driver.params), driver="human")  # before any file
     music = load_music(args.music, config.songs_per_mood)
     if args.input is not None:
         ScriptedKeys(args.input)  # a bad timeline fails in one line before anything starts
