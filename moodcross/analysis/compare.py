@@ -209,7 +209,8 @@ def write_comparison(run_dirs: Sequence[Path], out: Path, reports_for: Sequence[
     for name in names:
         if (out / name).exists() and name not in earlier:
             raise ReportError(f"{out / name}: exists and was not written by moodcross compare "
-                              "(or was changed since); refusing to replace it (move it away or choose another --out)")
+                              "(or was changed since); refusing to replace it (move it away or "
+                              "choose another --out)")
     out.mkdir(parents=True, exist_ok=True)
     columns = list(rows[0])
     with (out / "comparison.csv").open("w", newline="", encoding="utf-8") as fh:
