@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from drivers.base import BRAKE, DriverCommand, DriverError, DriverView, Mood
+from drivers.files import DATA_LIMIT, file_problem
 from drivers.params import param, parse_params
 
 EXAMPLE_REPLAY = Path(str(resources.files("drivers") / "data" / "example_replay.csv"))
@@ -65,6 +66,9 @@ def _command(speed: float) -> DriverCommand:
 def read_recording(path: Path) -> Recording:
     """Parse and check a replay CSV; `DriverError` names the file and line of a problem."""
     path = Path(path)
+    problem = file_problem(path, DATA_LIMIT)
+    if problem:
+        raise DriverError(f"replay file {path}: cannot be read (it {problem})")
     try:
         text = path.read_text(encoding="utf-8-sig")  # "-sig": a BOM (Excel) is no header
     except FileNotFoundError:
@@ -85,9 +89,10 @@ def read_recording(path: Path) -> Recording:
     names = [h.strip().lower() for h in header]
     if "time" not in names or not ({"position", "speed"} & set(names)):
         missing = "time" if "time" not in names else "position or speed"
+        # the file's own text is not echoed: it may be any file, given by mistake
         raise DriverError(
-            f"{path}:{header_line}: missing column {missing!r} in header "
-            f"{','.join(header)!r}; expected time and position or speed"
+            f"{path}:{header_line}: not a replay file: its header has no column {missing!r} "
+            f"(expected a header 'time,position' or 'time,speed')"
         )
     column = "position" if "position" in names else "speed"
     ti, vi = names.index("time"), names.index(column)
@@ -103,10 +108,11 @@ def read_recording(path: Path) -> Recording:
                 value = float(row[i])
             except ValueError:
                 raise DriverError(
-                    f"{path}:{line}: column {name!r} is not a number ({row[i].strip()!r})"
+                    f"{path}:{line}: column {name!r} is not a number ({row[i].strip()[:20]!r})"
                 ) from None
             if not math.isfinite(value):
-                raise DriverError(f"{path}:{line}: column {name!r} is not finite ({row[i]!r})")
+                raise DriverError(f"{path}:{line}: column {name!r} is not finite "
+                                  f"({row[i].strip()[:20]!r})")
             limit = MAX_SPEED if name == "speed" else MAX_VALUE
             if abs(value) > limit:
                 raise DriverError(f"{path}:{line}: column {name!r} is out of range ({value:g};"
@@ -156,6 +162,11 @@ class ReplayDriver:
     def reset(self, *, mood: Mood, rng: np.random.Generator) -> None:
         Mood.parse(mood)
         self._origin = None
+
+    def check_step(self, dt: float) -> None:
+        """Refuse a recording whose rows are not `dt` apart (called before a run writes
+        anything, and again at the first step)."""
+        self._check_dt(dt)
 
     def _check_dt(self, dt: float) -> None:
         rec = self.recording

@@ -5,24 +5,26 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import errno
 import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import NoReturn
 
-from drivers.base import DriverError
-from sumo_net.errors import NetworkError
-
 # Each package's one error class, looked up only if that package was imported: an error
 # class of a module that never loaded cannot have been raised, and check-net should not pay
-# for importing torch or matplotlib.
-_ERROR_CLASSES = (("av_agent", "AgentError"), ("moodcross.errors", "MoodcrossError"),
+# for importing torch or matplotlib. Nothing heavy is imported at module level either, so a
+# Ctrl-C in the first moments already meets main()'s handler.
+_ERROR_CLASSES = (("sumo_net.errors", "NetworkError"), ("drivers.base", "DriverError"),
+                  ("av_agent", "AgentError"), ("moodcross.errors", "MoodcrossError"),
                   ("moodcross.analysis.report", "ReportError"))
+# the disk, not the code: one line, no traceback
+_DISK_ERRORS = (errno.ENOSPC, errno.EDQUOT, errno.EROFS)
 
 
 def _is_user_error(exc: BaseException) -> bool:
-    classes: list[type[BaseException]] = [NetworkError, DriverError]
+    classes: list[type[BaseException]] = []
     for module, name in _ERROR_CLASSES:
         found = getattr(sys.modules.get(module), name, None)
         if isinstance(found, type):
@@ -33,6 +35,12 @@ def _is_user_error(exc: BaseException) -> bool:
 def looks_like_file(net: str) -> bool:
     """A `--net` value naming a file (a spec .toml or a .net.xml), not a shipped name."""
     return net.endswith((".toml", ".xml")) or os.sep in net or "/" in net
+
+
+def _network_error(message: str) -> Exception:
+    from sumo_net.errors import NetworkError  # on use: the module loads sumo_net
+
+    return NetworkError(message)
 
 
 def _edges(text: str) -> list[str]:
@@ -58,9 +66,9 @@ def network_overrides(args: argparse.Namespace) -> dict[str, object]:
     other, so a flag of one kind clears the other kind set in a config file. A `--net` file
     that does not exist is reported as missing first, before anything about its routes."""
     if args.net is not None and looks_like_file(args.net) and not os.path.exists(args.net):
-        raise NetworkError(f"{args.net}: file not found")
+        raise _network_error(f"{args.net}: file not found")
     if args.junction is not None and (args.av_route or args.human_route):
-        raise NetworkError("give --junction or --av-route/--human-route, not both")
+        raise _network_error("give --junction or --av-route/--human-route, not both")
     av = tuple(args.av_route) if args.av_route else None
     human = tuple(args.human_route) if args.human_route else None
     junction = args.junction
@@ -78,7 +86,7 @@ def cmd_check_net(args: argparse.Namespace) -> int:
     source = args.spec
     bare = source is not None and Path(source).name.endswith(".net.xml")
     if bare and not Path(source).exists():
-        raise NetworkError(f"{source}: file not found")
+        raise _network_error(f"{source}: file not found")
     if args.junction is None and not args.av_route and not args.human_route and (
             bare or (source is not None and _spec_without_routes(Path(source)))):
         return _list_junctions(source, junctions(source))
@@ -104,7 +112,7 @@ def _spec_without_routes(path: Path) -> bool:
 
 def _list_junctions(source: str, found: list) -> int:  # type: ignore[type-arg]
     if not found:
-        raise NetworkError(f"{source}: no junction has two car movements on crossing "
+        raise _network_error(f"{source}: no junction has two car movements on crossing "
                            "approaches that make a usable crossing; give --av-route and "
                            "--human-route (docs/networks.md)")
     print(f"{source}: {len(found)} junction(s) with a crossing pair (moodcross check-net "
@@ -328,12 +336,24 @@ def _attach_route_values(argv: Sequence[str]) -> list[str]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:  # before a run's own handler is installed, or after it
+        print("moodcross: interrupted", file=sys.stderr)
+        return 130
+
+
+def _main(argv: Sequence[str] | None) -> int:
     argv = _attach_route_values(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
     args.argv = ["moodcross", *(sys.argv[1:] if argv is None else argv)]
     try:
         return int(args.func(args))
     except Exception as exc:
+        if isinstance(exc, OSError) and exc.errno in _DISK_ERRORS:
+            print(f"moodcross: error: {exc.filename or 'a file'}: cannot write: "
+                  f"{exc.strerror}", file=sys.stderr)
+            return 2
         if not _is_user_error(exc):
             raise
         code = getattr(exc, "exit_code", None)  # a run stopped by a signal: 128 + signal
@@ -345,9 +365,6 @@ def main(argv: Sequence[str] | None = None) -> int:
             sys.stderr.flush()
             os._exit(code)
         return int(code or 2)
-    except KeyboardInterrupt:
-        print("moodcross: interrupted", file=sys.stderr)
-        return 130
 
 
 if __name__ == "__main__":

@@ -42,7 +42,7 @@ from moodcross.progress import Progress
 from moodcross.records import is_done, merge_parts
 from moodcross.session import study_network
 from moodcross.stopping import RunInterrupted, StopSignals
-from moodcross.workers import counts, run_processes, run_ray
+from moodcross.workers import check_ray_address, counts, run_processes, run_ray
 from sumo_net.spec import NetworkSpec
 
 MAX_TRIALS = 1_000_000  # a study's recorded trials (participants x blocks x trials_per_block)
@@ -137,9 +137,11 @@ def run_study(config: StudyConfig, settings: RunSettings, *, report: bool = Fals
     spec = study_network(config)  # a bad network fails here, in one line, before any worker
     for warning in spec.warnings:
         print(f"moodcross: warning: {spec.name}: {warning}", file=sys.stderr)
-    _validate_driver(config)
+    _validate_driver(config, spec.step_length)
     inputs = rundir.hash_inputs(input_files(config))
     _check_size(config, settings)
+    if settings.backend == "ray" and settings.ray_address:
+        check_ray_address(settings.ray_address)  # in seconds, before the run directory
     out = settings.out if settings.out is not None else default_out(config)
     try:
         return _execute(config, settings, out, inputs, report, spec, progress)
@@ -150,34 +152,40 @@ def run_study(config: StudyConfig, settings: RunSettings, *, report: bool = Fals
 def _execute(config: StudyConfig, settings: RunSettings, out: Path,
              inputs: dict[str, dict[str, str]], report: bool, spec: NetworkSpec,
              progress: Callable[[int], None] | None) -> Path:
-    try:
-        run_dir = rundir.prepare(out, config, resume=settings.resume, force=settings.force,
-                                 config_file=settings.config_file)
-        if settings.resume:
-            rundir.check_inputs(run_dir, inputs)
-            for p in range(config.participants):  # a damaged part file fails here, untouched
-                counts(run_dir, p)
-        rundir.clean_tmp(run_dir)
-        before = rundir.read_manifest(run_dir)
-        started = time.time()
-        rundir.write_manifest(
-            run_dir, status="running", seed=config.seed, participants=config.participants,
-            started=before.get("started", _stamp(started)), backend=settings.backend,
-            workers=settings.worker_count(), command=list(settings.command) or sys.argv,
-            cwd=os.getcwd(), commit=_commit(), versions=versions(), inputs=inputs,
-            junction_control=spec.junction_control, network_warnings=list(spec.warnings))
-    except OSError as exc:
-        raise MoodcrossError(f"{exc.filename or out}: cannot use as run directory: "
-                             f"{exc.strerror or exc}") from None
-    wall = before.get("wall_s", 0.0)
-
-    def end(status: str, **extra: object) -> None:
-        ended = time.time()
-        rundir.write_manifest(run_dir, status=status, ended=_stamp(ended),
-                              wall_s=round(wall + ended - started, 3), **extra)
-
+    # the handlers are installed before the run directory is touched, so a Ctrl-C at any
+    # moment is one line, and once the manifest says `running` it never stays so
     with StopSignals() as stop:
         try:
+            run_dir = rundir.prepare(out, config, resume=settings.resume,
+                                     force=settings.force, config_file=settings.config_file)
+            if settings.resume:
+                for p in range(config.participants):  # a damaged part file fails here
+                    counts(run_dir, p)
+                rundir.check_inputs(run_dir, inputs)
+            rundir.clean_tmp(run_dir)
+            before = rundir.read_manifest(run_dir)
+        except OSError as exc:
+            raise MoodcrossError(f"{exc.filename or out}: cannot use as run directory: "
+                                 f"{exc.strerror or exc}") from None
+        started = time.time()
+        wall = before.get("wall_s", 0.0)
+
+        def end(status: str, **extra: object) -> None:
+            ended = time.time()
+            try:
+                rundir.write_manifest(run_dir, status=status, ended=_stamp(ended),
+                                      wall_s=round(wall + ended - started, 3), **extra)
+            except OSError:
+                pass  # a full or read-only disk: the error itself is what the user sees
+
+        try:
+            rundir.write_manifest(
+                run_dir, status="running", seed=config.seed, participants=config.participants,
+                started=before.get("started", _stamp(started)), backend=settings.backend,
+                workers=settings.worker_count(), command=list(settings.command) or sys.argv,
+                cwd=os.getcwd(), commit=_commit(), versions=versions(), inputs=inputs,
+                junction_control=spec.junction_control, network_warnings=list(spec.warnings))
+            stop.on_abort = lambda: end("interrupted", resume=resume_command(run_dir))
             _run_participants(config, settings, run_dir, stop, progress)
             merge_parts(run_dir, config.participants)
             _warn_timeouts(run_dir, spec)
@@ -192,11 +200,17 @@ def _execute(config: StudyConfig, settings: RunSettings, out: Path,
                 f"{exc}: {done} of {config.participants} participants finished, every "
                 f"finished trial is kept; continue with `{resume_command(run_dir)}`",
                 exc.exit_code) from None
+        except OSError as exc:  # a full disk, a folder made read-only during the run
+            message = f"{exc.filename or run_dir}: cannot write: {exc.strerror or exc}"
+            end("failed", error=message)
+            raise MoodcrossError(f"{message}; every trial written before is kept: free space, "
+                                 f"then `{resume_command(run_dir)}`") from None
         except BaseException as exc:
             if rundir.read_manifest(run_dir).get("status") == "running":
                 end("failed", error=str(exc).splitlines()[0] if str(exc) else repr(exc))
             raise
         finally:
+            stop.on_abort = lambda: None
             rundir.clean_tmp(run_dir)
     return run_dir
 
@@ -291,12 +305,16 @@ def _write_report(run_dir: Path, end) -> None:
         raise
 
 
-def _validate_driver(config: StudyConfig) -> None:
+def _validate_driver(config: StudyConfig, step_length: float) -> None:
     import numpy as np
 
     from drivers.registry import make_driver
 
-    make_driver(config.driver.name, dict(config.driver.params), np.random.default_rng(0))
+    driver = make_driver(config.driver.name, dict(config.driver.params),
+                         np.random.default_rng(0))
+    check_step = getattr(driver, "check_step", None)  # e.g. a replay recorded at another step
+    if callable(check_step):
+        check_step(step_length)
 
 
 def _stamp(t: float) -> str:
@@ -342,6 +360,8 @@ def settings_from_cli(args) -> tuple[StudyConfig, RunSettings]:
                              network_spec=net, **network_overrides(args),
                              driver_name=args.driver,
                              driver_params=params or None)
+    if args.resume:
+        _check_resumed_code(config.driver.name, args.driver, Path(args.out))
     settings = RunSettings(workers=args.workers if args.workers is not None else 0,
                            backend=args.backend or "process", ray_address=args.ray_address,
                            out=Path(args.out) if args.out else None, resume=args.resume,
@@ -349,6 +369,21 @@ def settings_from_cli(args) -> tuple[StudyConfig, RunSettings]:
                            config_file=Path(args.config) if args.config else None,
                            command=tuple(getattr(args, "argv", None) or sys.argv))
     return config, settings
+
+
+def _check_resumed_code(driver: str, named: str | None, out: Path) -> None:
+    """A resume imports the recorded driver's module and runs it: code that is not an
+    installed plugin runs only if the command line names it again (a run directory received
+    from someone else must not run their code unasked)."""
+    from importlib.metadata import entry_points
+
+    if ":" not in driver or named == driver:
+        return
+    if driver in {ep.value.replace(" ", "") for ep in entry_points(group="moodcross.drivers")}:
+        return
+    raise ConfigError(f"{out}: its configuration names the driver {driver!r}, code that is not "
+                      "an installed driver plugin; --resume imports and runs it only if you "
+                      f"name it again: add --driver {driver} (resume only runs you trust)")
 
 
 def run_from_cli(args) -> int:

@@ -127,9 +127,11 @@ class World:
         self._tmp = _ScratchDir(self._owner)
         additional = Path(self._tmp.name) / "cars.add.xml"
         additional.write_text(_additional_xml(spec), encoding="utf-8")
-        background = ["-r", str(spec.route_file)] if spec.route_file else []
+        net = _sumo_path(spec.net_file, Path(self._tmp.name) / "net.net.xml")
+        background = ["-r", _sumo_path(spec.route_file, Path(self._tmp.name) / "bg.rou.xml")] \
+            if spec.route_file else []
         self._args = [
-            "-n", str(spec.net_file), *background, "--additional-files", str(additional),
+            "-n", net, *background, "--additional-files", str(additional),
             "--step-length", repr(spec.step_length),
             "--collision.check-junctions", "true", "--collision.action", "warn",
             "--collision.mingap-factor", "0", "--time-to-teleport", "-1",
@@ -347,7 +349,7 @@ class _ScratchDir:
     its exit), never a forked child."""
 
     def __init__(self, owner: int) -> None:
-        self.name = tempfile.mkdtemp(prefix="moodcross-")
+        self.name = tempfile.mkdtemp(prefix="moodcross-", dir=_scratch_root())
         self._finalizer = weakref.finalize(self, _remove_dir, self.name, owner)
 
     def cleanup(self) -> None:
@@ -357,6 +359,34 @@ class _ScratchDir:
 def _remove_dir(path: str, owner: int) -> None:
     if os.getpid() == owner:
         shutil.rmtree(path, ignore_errors=True)
+
+
+def _scratch_root() -> str:
+    """An absolute temporary folder whose path SUMO reads as one file: SUMO splits its file
+    options at commas and expands a leading `~` (a run directory named `r,1` or `~` holds
+    the workers' scratch folders)."""
+    candidates = [tempfile.gettempdir(), os.environ.get("TMPDIR", ""), "/tmp", "/var/tmp",
+                  os.getcwd()]
+    for folder in candidates:
+        if folder and "," not in os.path.abspath(folder) and os.path.isdir(folder):
+            return os.path.abspath(folder)
+    raise NetworkError(f"no temporary folder without a comma in its path (SUMO splits file "
+                       f"names at commas): {tempfile.gettempdir()!r}; set TMPDIR")
+
+
+def _sumo_path(path: Path, alias: Path) -> str:
+    """`path` as SUMO must be given it: absolute (never a leading `~`), and, if it holds a
+    comma, through a comma-free link `alias` in the scratch folder (SUMO would split it)."""
+    full = os.path.abspath(path)
+    if "," not in full:
+        return full
+    try:
+        os.symlink(full, alias)
+    except OSError:  # no symlinks (Windows without the privilege): a copy reads the same
+        import shutil
+
+        shutil.copyfile(full, alias)
+    return str(alias)
 
 
 def _close_quietly() -> None:
