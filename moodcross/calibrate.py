@@ -247,11 +247,57 @@ class Result:
     spec: NetworkSpec
 
 
+def search(bounds: Mapping[str, tuple[float, float]], start: Mapping[str, float],
+           cost: Callable[[dict[str, float]], tuple[float, Any]], budget: int, seed: int,
+           progress: Callable[[int, float], None] | None = None
+           ) -> tuple[dict[str, float], float, Any, int]:
+    """Minimise `cost(values) -> (cost, extra)` over a box: a third of `budget` on a scrambled
+    Sobol design (the objectives here have plateaus: times move in 0.1 s steps, so a local
+    search alone stalls), then scipy's bounded Nelder-Mead from the best point. Returns the
+    best values, their cost, their `extra` and the evaluations made."""
+    from scipy.optimize import minimize
+    from scipy.stats import qmc
+
+    keys = list(bounds)
+    lows = np.array([bounds[k][0] for k in keys])
+    highs = np.array([bounds[k][1] for k in keys])
+    u0 = (np.array([start[k] for k in keys]) - lows) / (highs - lows)
+    best: dict[str, Any] = {"cost": math.inf, "values": dict(start), "extra": None}
+    count = 0
+
+    def evaluate(u: np.ndarray) -> float:
+        nonlocal count
+        count += 1
+        values = {k: float(v) for k, v in
+                  zip(keys, lows + np.clip(u, 0.0, 1.0) * (highs - lows), strict=True)}
+        c, extra = cost(values)
+        if c < best["cost"]:
+            best.update(cost=c, values=values, extra=extra)
+        if progress is not None:
+            progress(count, best["cost"])
+        return c
+
+    evaluate(u0)
+    room = max(0, min(budget // 3, budget - 1 - 2 * len(keys)))
+    design = 2 ** int(math.log2(room)) if room >= 2 else 0  # Sobol's balance: a power of 2
+    if design:
+        for u in qmc.Sobol(len(keys), scramble=True, seed=seed).random_base2(
+                int(math.log2(design))):
+            evaluate(u)
+    lo = (np.array([best["values"][k] for k in keys]) - lows) / (highs - lows)
+    step = 0.1 if design else 0.25
+    simplex = [lo] + [np.clip(lo + np.eye(len(keys))[i] * (step if lo[i] < 0.5 else -step),
+                              0.0, 1.0) for i in range(len(keys))]
+    if budget - count > 0:
+        minimize(evaluate, lo, method="Nelder-Mead", bounds=[(0.0, 1.0)] * len(keys),
+                 options={"maxfev": budget - count, "initial_simplex": simplex,
+                          "xatol": 1e-3, "fatol": 1e-4})
+    return best["values"], best["cost"], best["extra"], count
+
+
 def calibrate(targets: Targets, *, progress: Callable[[int, float], None] | None = None
               ) -> Result:
     """Search the free parameters; the best point found and what it achieves."""
-    from scipy.optimize import minimize
-
     spec_path, base_table = network_table(targets.network)
     base_table = dict(base_table)
     base_table["net"] = str((spec_path.parent / str(base_table["net"])).resolve())
@@ -260,61 +306,30 @@ def calibrate(targets: Targets, *, progress: Callable[[int, float], None] | None
     base_table.pop("calibration", None)
     base_spec = spec_from_table(spec_path, base_table)
     base_params: dict[str, Any] = dict(targets.fixed)
-    keys = list(targets.free)
-    lows = np.array([targets.free[k][0] for k in keys])
-    highs = np.array([targets.free[k][1] for k in keys])
-    x0 = np.array([start_values(targets, base_spec, base_params)[k] for k in keys])
-    u0 = (x0 - lows) / (highs - lows)
-    best: dict[str, Any] = {"cost": math.inf}
-    count = 0
+    start = start_values(targets, base_spec, base_params)
+    lows = np.array([targets.free[k][0] for k in targets.free])
+    highs = np.array([targets.free[k][1] for k in targets.free])
+    u0 = (np.array([start[k] for k in targets.free]) - lows) / (highs - lows)
 
-    def evaluate(u: np.ndarray) -> float:
-        nonlocal count
-        count += 1
-        u = np.clip(u, 0.0, 1.0)
-        values = {k: float(v) for k, v in zip(keys, lows + u * (highs - lows), strict=True)}
+    def cost(values: dict[str, float]) -> tuple[float, Any]:
         cand = apply(base_table, base_params, values)
         try:
             spec = spec_from_table(spec_path, cand.table)
             achieved = measure(spec, targets.driver, cand.params, targets)
         except (NetworkError, DriverError):
-            cost = 1e6  # an impossible world (e.g. no room to stop before the crossing)
-            achieved, spec = {}, None
-        else:
-            cost = objective(achieved, targets) + PULL * float(np.sum((u - u0) ** 2))
-        if cost < best["cost"]:
-            best.update(cost=cost, values=values, achieved=achieved, cand=cand, spec=spec)
-        if progress is not None:
-            progress(count, best["cost"])
-        return cost
+            return 1e6, None  # an impossible world (e.g. no room to stop before the crossing)
+        u = (np.array([values[k] for k in targets.free]) - lows) / (highs - lows)
+        return objective(achieved, targets) + PULL * float(np.sum((u - u0) ** 2)), \
+            (achieved, cand, spec)
 
-    from scipy.stats import qmc
-
-    first = evaluate(u0)
-    if first >= 1e6:
+    if cost(start)[0] >= 1e6:
         raise TargetsError(f"{targets.path.name}: the starting world is not a valid crossing")
-    # A third of the budget on a scrambled Sobol design over the box (the objective has
-    # plateaus: a local search alone stalls far from the targets), then Nelder-Mead from the
-    # best point found.
-    design = max(0, min(targets.evaluations // 3, targets.evaluations - 1 - 2 * len(keys)))
-    if design:
-        sobol = qmc.Sobol(len(keys), scramble=True, seed=targets.seed)
-        for u in sobol.random(design):
-            evaluate(u)
-    if best["cost"] >= 1e6:
+    values, best, extra, count = search(targets.free, start, cost, targets.evaluations,
+                                        targets.seed, progress)
+    if extra is None:
         raise TargetsError(f"{targets.path.name}: no point of the search gave a valid crossing")
-    start = (np.array([best["values"][k] for k in keys]) - lows) / (highs - lows)
-    step = 0.1 if design else 0.25
-    simplex = [start] + [np.clip(start + np.eye(len(keys))[i] * (step if start[i] < 0.5
-                                                                    else -step), 0.0, 1.0)
-                         for i in range(len(keys))]
-    left = targets.evaluations - count
-    if left > 0:
-        minimize(evaluate, start, method="Nelder-Mead", bounds=[(0.0, 1.0)] * len(keys),
-                 options={"maxfev": left, "initial_simplex": simplex, "xatol": 1e-3,
-                          "fatol": 1e-4})
-    return Result(best["values"], best["achieved"], best["cost"], count, best["cand"],
-                  best["spec"])
+    achieved, cand, spec = extra
+    return Result(values, achieved, best, count, cand, spec)
 
 
 # ------------------------------------------------------------------------------ outputs

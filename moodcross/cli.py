@@ -202,6 +202,10 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     from moodcross.calibrate import calibrate, report_lines, write_outputs
     from moodcross.targets import load_targets
 
+    if (args.targets is None) == (args.from_study is None):
+        raise _network_error("give a targets file or --from STUDY_DIR (one of the two)")
+    if args.from_study is not None:
+        return _calibrate_from(args)
     targets = load_targets(args.targets)
     if args.seed is not None:
         targets = dataclasses.replace(targets, seed=args.seed)
@@ -237,6 +241,36 @@ def cmd_export(args: argparse.Namespace) -> int:
     written = export_fcd(Path(args.run_dir), Path(args.fcd), args.participant, args.trial)
     print(f"{len(written)} trial(s) written to {args.fcd} as SUMO FCD XML (each re-simulated "
           "and checked against trials.csv and decisions.csv)")
+    return 0
+
+
+def _calibrate_from(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from tqdm import tqdm
+
+    from moodcross.errors import MoodcrossError
+    from moodcross.fit_recorded import fit_lines, fit_recording, load_recording, write_fit
+
+    out = Path(args.out)
+    if out.exists() and (not out.is_dir() or any(out.iterdir())):
+        raise MoodcrossError(f"{out}: exists and is not empty; give a new --out")
+    recorded = load_recording(Path(args.from_study))
+    budget = args.evaluations or 60
+    bar = tqdm(total=budget, desc="fit", unit="eval", disable=args.quiet, leave=False)
+
+    def progress(count: int, best: float) -> None:
+        bar.n = min(count, budget)
+        bar.set_postfix(best=f"{best:.3g}", refresh=False)
+        bar.refresh()
+
+    fit = fit_recording(recorded, evaluations=budget, seed=args.seed or 0, progress=progress)
+    bar.close()
+    write_fit(out, Path(args.from_study), recorded, fit, "mood")
+    print("\n".join(fit_lines(fit)))
+    for key, value in fit.values.items():
+        print(f"  {key} = {value:.3f}")
+    print(f"{fit.evaluations} evaluations; wrote {out}/driver.toml, study.toml and fit.json")
     return 0
 
 
@@ -285,7 +319,10 @@ def build_parser() -> argparse.ArgumentParser:
     compare.set_defaults(func=cmd_compare)
 
     cal = sub.add_parser("calibrate", help="fit a world and a driver to declared targets")
-    cal.add_argument("targets", help="targets file (TOML), e.g. moodcross/paper_targets.toml")
+    cal.add_argument("targets", nargs="?", default=None,
+                     help="targets file (TOML), e.g. moodcross/paper_targets.toml")
+    cal.add_argument("--from", dest="from_study", metavar="STUDY_DIR",
+                     help="fit the mood driver (music effect included) to recorded trials")
     cal.add_argument("--out", required=True, help="new directory for the calibrated files")
     cal.add_argument("--seed", type=int, help="override the file's seed")
     cal.add_argument("--evaluations", type=int, help="override the file's evaluation budget")

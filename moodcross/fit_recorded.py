@@ -1,0 +1,185 @@
+"""`moodcross calibrate --from STUDY_DIR`: the driver's parameters, the music's effect included,
+fitted to recorded human trials (a `moodcross play` study directory or any run directory).
+
+Moments of the recorded trials, each by music: the human's mean crossing time (trials.csv
+`human_time`), mean speed (`human_mean_speed`, the cruise it kept) and the share of trials in
+which the human finished before the AV (the gap it accepted: who went first). The same moments
+come from simulating the recorded trials again (method of simulated moments): the study's own
+network, each recorded trial's music and the AV's recorded actions in order (open loop: the
+AV's decisions are replayed, not re-learned), for simulated participants drawn from the
+candidate population with fixed seeds (common random numbers). The fit minimises the sum of
+squared differences over each recorded moment's standard error (between participants), with
+the search of `moodcross.calibrate`.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from moodcross.errors import MoodcrossError
+from sumo_net.trial import ACTIONS, FAST, Trial
+
+MOMENTS = ("human_time", "human_speed", "human_first")
+MOODS = ("happy", "sad")
+# What a recording can tell about the mood driver, and where the search looks.
+FIT_BOUNDS: dict[str, tuple[float, float]] = {
+    "cruise_share_mean": (0.3, 0.95),
+    "gap_mean": (0.0, 6.0),
+    "music_effect": (0.0, 3.0),
+}
+
+
+class RecordingError(MoodcrossError):
+    """A study directory that cannot be fitted; one line naming the problem."""
+
+
+@dataclass(frozen=True, slots=True)
+class Recorded:
+    """The recorded trials a fit reproduces: one row per trial, with the AV's actions."""
+
+    trials: pd.DataFrame  # participant, trial, mood, human_time, human_speed, human_first
+    actions: dict[tuple[int, int], tuple[int, ...]]
+    config: Any  # the study's StudyConfig: its network (and routes) are simulated again
+    seed: int
+
+    @property
+    def network(self) -> str:
+        return str(self.config.network.spec)
+
+
+def load_recording(study: Path, max_trials: int = 24) -> Recorded:
+    """The recorded trials of a study directory (at most `max_trials` per participant, half
+    per music, the first ones recorded)."""
+    from moodcross.config import load_config
+
+    study = Path(study)
+    for name in ("trials.csv", "decisions.csv", "config.toml"):
+        if not (study / name).is_file():
+            raise RecordingError(f"{study}: no {name} (give a `moodcross play` study or a run "
+                                 "directory)")
+    config = load_config(study / "config.toml")
+    trials = pd.read_csv(study / "trials.csv")
+    decisions = pd.read_csv(study / "decisions.csv")
+    trials = trials[trials.crashed == 0].copy()
+    trials["human_speed"] = trials.human_mean_speed
+    trials["human_first"] = (trials.human_time.notna() & (
+        trials.av_time.isna() | (trials.human_time < trials.av_time))).astype(float)
+    kept = (trials.sort_values(["participant", "trial"])
+            .groupby(["participant", "mood"], group_keys=False)
+            .head(max_trials // 2))
+    if kept.empty or kept.mood.nunique() < 2:
+        raise RecordingError(f"{study}: needs uncrashed trials under both happy and sad music")
+    actions = {(int(p), int(t)): tuple(ACTIONS.index(a) for a in g.sort_values("index").action)
+               for (p, t), g in decisions.groupby(["participant", "trial"])}
+    return Recorded(kept[["participant", "trial", "mood", "human_time", "human_speed",
+                          "human_first"]].reset_index(drop=True), actions, config,
+                    config.seed)
+
+
+def moments(frame: pd.DataFrame) -> dict[str, tuple[float, float]]:
+    """Each moment by music: (mean over participants, its standard error)."""
+    out = {}
+    for mood in MOODS:
+        rows = frame[frame.mood == mood]
+        per = rows.groupby("participant")[list(MOMENTS)].mean()
+        for m in MOMENTS:
+            values = per[m].dropna()
+            se = float(values.std(ddof=1) / np.sqrt(len(values))) if len(values) > 1 else 0.0
+            out[f"{m}_{mood}"] = (float(values.mean()) if len(values) else float("nan"), se)
+    return out
+
+
+def simulate(recorded: Recorded, driver: str, params: Mapping[str, Any], seed: int
+             ) -> pd.DataFrame:
+    """The recorded trials again, with simulated participants of the candidate population."""
+    from moodcross.session import study_network
+
+    trial = Trial(study_network(recorded.config), driver, dict(params))
+    rows = []
+    try:
+        for participant, group in recorded.trials.groupby("participant"):
+            for k, row in enumerate(group.itertuples()):
+                rng = np.random.default_rng([seed, int(participant), int(row.trial)])
+                trial.reset(rng, row.mood, new_participant=k == 0)
+                plan = iter(recorded.actions.get((int(participant), int(row.trial)), ()))
+                point = "start"
+                while point != "end":
+                    _, point = trial.step(next(plan, FAST))
+                s = trial.summary()
+                if s["crashed"]:
+                    continue
+                h, a = s["human_time"], s["av_time"]
+                rows.append({"participant": participant, "mood": row.mood,
+                             "human_time": h, "human_speed": s["human_mean_speed"],
+                             "human_first": float(h is not None and (a is None or h < a))})
+    finally:
+        trial.close()
+    return pd.DataFrame(rows, columns=["participant", "mood", *MOMENTS])
+
+
+@dataclass
+class Fit:
+    values: dict[str, float]
+    recorded: dict[str, tuple[float, float]]
+    fitted: dict[str, tuple[float, float]]
+    cost: float
+    evaluations: int
+
+
+def fit_recording(recorded: Recorded, *, driver: str = "mood", evaluations: int = 60,
+                  seed: int = 0, bounds: Mapping[str, tuple[float, float]] = FIT_BOUNDS,
+                  progress: Callable[[int, float], None] | None = None) -> Fit:
+    from drivers.traits import MoodParams
+    from moodcross.calibrate import search
+
+    target = moments(recorded.trials)
+    defaults = MoodParams()
+    start = {k: min(hi, max(lo, float(getattr(defaults, k)))) for k, (lo, hi) in bounds.items()}
+
+    def cost(values: dict[str, float]) -> tuple[float, Any]:
+        got = moments(simulate(recorded, driver, values, seed))
+        total = 0.0
+        for name, (want, se) in target.items():
+            value = got[name][0]
+            if np.isnan(want):
+                continue
+            scale = max(se, 0.02 * abs(want), 1e-3)
+            total += 1e4 if np.isnan(value) else ((value - want) / scale) ** 2
+        return total, got
+
+    values, best, got, count = search(bounds, start, cost, evaluations, seed, progress)
+    return Fit(values, target, got, best, count)
+
+
+def fit_lines(fit: Fit) -> list[str]:
+    rows = [f"{'moment':<20}{'recorded':>10} {'[95% CI]':<18}{'fitted':>9}"]
+    for name, (want, se) in fit.recorded.items():
+        lo, hi = want - 1.96 * se, want + 1.96 * se
+        rows.append(f"{name:<20}{want:>10.3f} [{lo:.3f}, {hi:.3f}]".ljust(48)
+                    + f"{fit.fitted[name][0]:>9.3f}")
+    return rows
+
+
+def write_fit(out: Path, study: Path, recorded: Recorded, fit: Fit, driver: str) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    params = "\n".join(f"{k} = {round(v, 4)!r}" for k, v in sorted(fit.values.items()))
+    (out / "driver.toml").write_text(
+        "# Written by `moodcross calibrate --from`: the driver fitted to recorded people.\n"
+        f'[driver]\nname = "{driver}"\nsource = "recording"\nstudy = "{Path(study).resolve()}"'
+        f"\n\n[driver.params]\n{params}\n", encoding="utf-8")
+    (out / "study.toml").write_text(
+        f'# `moodcross run --config study.toml`: simulated people fitted to {study}\n'
+        f'[network]\nspec = "{recorded.network}"\n\n[driver]\nname = "{driver}"\n'
+        'params_file = "driver.toml"\n', encoding="utf-8")
+    (out / "fit.json").write_text(json.dumps({
+        "study": str(Path(study).resolve()), "values": fit.values, "cost": fit.cost,
+        "evaluations": fit.evaluations,
+        "moments": {k: {"recorded": v[0], "recorded_se": v[1], "fitted": fit.fitted[k][0]}
+                    for k, v in fit.recorded.items()}}, indent=2) + "\n", encoding="utf-8")
