@@ -22,6 +22,7 @@ from typing import Any
 from matplotlib.figure import Figure
 
 from moodcross.analysis.claims import format_num, format_p
+from moodcross.analysis.dose import DIAL, dose_figure
 from moodcross.analysis.load import ReportError, load_run
 from moodcross.analysis.report import build_stats, write_report_files
 from moodcross.analysis.style import COLORS, DPI, new_figure
@@ -102,6 +103,10 @@ def row_of(name: str, config: dict[str, Any], axes: list[str], s: dict[str, Any]
         "brake_start_aware": start["aware"]["BRAKE"],
         "gain_participant_happy_s": by_mood["happy"]["summary"]["mean"],
         "gain_participant_sad_s": by_mood["sad"]["summary"]["mean"],
+        "gain_participant_happy_ci_low_s": by_mood["happy"]["summary"]["ci_low"],
+        "gain_participant_happy_ci_high_s": by_mood["happy"]["summary"]["ci_high"],
+        "gain_participant_sad_ci_low_s": by_mood["sad"]["summary"]["ci_low"],
+        "gain_participant_sad_ci_high_s": by_mood["sad"]["summary"]["ci_high"],
         "human_time_effect_s": human["time"]["mean_difference"],
         "human_time_effect_p": human["time"]["paired_p"],
         "human_speed_effect_ms": human["speed"]["mean_difference"],
@@ -291,6 +296,8 @@ def write_comparison(run_dirs: Sequence[Path], out: Path, reports_for: Sequence[
         echo(terminal_table(axes, rows))
     names = ["comparison.csv", "comparison.md"] + [
         f"gain_by_{_file_part(a)}.png" for a in axes or ["run"]]
+    dose = DIAL in axes  # a sweep of the music's effect: the dose-response figure
+    names += ["dose_response.png"] if dose else []
     for name in names:
         if (out / name).exists() and name not in earlier:
             raise ReportError(f"{out / name}: exists and was not written by moodcross compare "
@@ -303,9 +310,11 @@ def write_comparison(run_dirs: Sequence[Path], out: Path, reports_for: Sequence[
         writer.writeheader()
         writer.writerows({k: _value(v) for k, v in r.items()} for r in rows)
     (out / "comparison.md").write_text(markdown(axes, rows), encoding="utf-8")
-    for axis, name in zip(axes or ["run"], names[2:], strict=True):
+    for axis, name in zip(axes or ["run"], names[2:2 + len(axes or ["run"])], strict=True):
         gain_figure(axis, [a for a in axes if a != axis] if axes else [], rows).savefig(
             out / name, dpi=DPI)
+    if dose:
+        dose_figure(rows).savefig(out / "dose_response.png", dpi=DPI)
     for stale in sorted(set(earlier) - set(names)):  # an axis no longer compared
         (out / stale).unlink(missing_ok=True)
     written = {n: _sha256(out / n) for n in names}
