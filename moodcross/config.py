@@ -16,15 +16,11 @@ import json
 import math
 import os
 import re
+import tomllib
 from collections.abc import Collection, Mapping
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, ClassVar, NoReturn
-
-try:
-    import tomllib
-except ModuleNotFoundError:  # Python 3.10: the identical `tomli` backport
-    import tomli as tomllib  # type: ignore[no-redef]
 
 from moodcross.errors import ConfigError
 

@@ -4,9 +4,9 @@ A `World` starts SUMO once and resets it for every trial with `load()` and an ex
 (~3 ms, bit-for-bit reproducible). Per simulation step it applies the AV's target speed and
 the human driver's command, steps SUMO and reports a `Snapshot`.
 
-SUMO facts this relies on (see shared/SUMO_NOTES.md): junction collisions are only detected
-with `--collision.check-junctions`; cars only ever meet on the junction when right of way is
-taken away (speedMode 38: keep accel/decel limits, ignore right of way and red lights); SUMO
+SUMO 1.28 facts this relies on (tests/test_world.py checks them): junction collisions are
+only detected with `--collision.check-junctions`; cars only ever meet on the junction when
+right of way is taken away (speedMode 38: keep accel/decel limits, ignore right of way and red lights); SUMO
 has no reverse, so reversing is emulated with `moveTo`; libsumo silently replaces a running
 simulation when started twice, so this module refuses a second open world.
 """
@@ -329,7 +329,7 @@ class World:
 
     def _detect_crash(self) -> bool:
         """A crash of the AV-human pair: SUMO's junction collision, or a footprint overlap
-        SUMO missed (it can miss corner clips at low speed; shared/SUMO_NOTES.md)."""
+        SUMO missed (SUMO 1.28 can miss a corner clip at low speed on the junction)."""
         av, hu = self.av, self.human
         if av.done or hu.done:
             return False

@@ -24,7 +24,8 @@ from moodcross.analysis.participant_claims import RULES_PARTICIPANT
 from moodcross.analysis.study import analyse
 from moodcross.analysis.synth import SynthEffects, write_synthetic_run
 
-PAPER_TEXT = Path("/work/shared/paper/000_86d6da6c15fd9996.txt")
+# the paper beside the checkout (../shared/paper), where the project's workplace keeps it
+PAPER_TEXT = Path(__file__).resolve().parents[2] / "shared" / "paper" / "000_86d6da6c15fd9996.txt"
 
 
 def _stats(tmp: Path, **kw) -> dict:
