@@ -6,9 +6,9 @@ the human driver's command, steps SUMO and reports a `Snapshot`.
 
 SUMO 1.28 facts this relies on (tests/test_world.py checks them): junction collisions are
 only detected with `--collision.check-junctions`; cars only ever meet on the junction when
-right of way is taken away (speedMode 38: keep accel/decel limits, ignore right of way and red lights); SUMO
-has no reverse, so reversing is emulated with `moveTo`; libsumo silently replaces a running
-simulation when started twice, so this module refuses a second open world.
+right of way is taken away (speedMode 38: keep accel/decel limits, ignore right of way and
+red lights); SUMO has no reverse, so reversing is emulated with `moveTo`; libsumo silently
+replaces a running simulation when started twice, so this module refuses a second open world.
 """
 
 from __future__ import annotations
