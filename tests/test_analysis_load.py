@@ -100,9 +100,12 @@ def test_empty_required_value(run_dir):
 
 
 def test_empty_optional_value_is_allowed(run_dir):
+    before = load_run(run_dir).trials["human_time"].isna().sum()
     _edit(run_dir / "trials.csv", "human_time", 0, "")
     _edit(run_dir / "decisions.csv", "q_fast", 0, "")
-    load_run(run_dir)
+    run = load_run(run_dir)
+    assert pd.isna(run.trials["human_time"].iloc[0]) and pd.isna(run.decisions["q_fast"].iloc[0])
+    assert run.trials["human_time"].isna().sum() == before + 1  # that one value, read as NaN
 
 
 def test_negative_speed_of_a_reversing_human_is_valid(run_dir):

@@ -244,7 +244,7 @@ def test_run_ends_with_the_report_of_its_real_records(tmp_path: Path) -> None:
         assert data.startswith(b"\x89PNG\r\n\x1a\n") and len(data) > 5000, name
     stats = json.loads((report / "stats.json").read_text())
     assert set(STATS_KEYS) <= set(stats)
-    assert stats["run"]["participants"] == 2 if "participants" in stats["run"] else True
+    assert stats["run"]["participants"] == 2
     claims = stats["claims"]
     assert len(claims) == 7
     verdicts = {"reproduced", "not reproduced", "not testable here"}
