@@ -15,6 +15,7 @@ finished) is reused, never rerun; delete it to remake it.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import re
 import subprocess
@@ -146,13 +147,24 @@ def make_run(runs: Path, name: str, args: list[str], overrides: dict[str, Any],
     return run_dir
 
 
+@functools.cache
+def _stats(run_dir: str, mtime_ns: int) -> dict[str, Any]:
+    """A run's statistics, once per content of its trials.csv (a table in two docs, a check
+    after a write)."""
+    return build_stats(load_run(Path(run_dir)))
+
+
+def stats_of(run_dir: Path) -> dict[str, Any]:
+    return _stats(str(run_dir.resolve()), (run_dir / "trials.csv").stat().st_mtime_ns)
+
+
 def render(name: str, runs: Path, small: bool) -> str:
     """Table `name` as markdown, from its recipe's runs."""
     recipe = RECIPE[name]
     header = ["run", *(COLUMNS[c][0] for c in recipe["columns"])]
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join(" --- " for _ in header) + "|"]
     for label, run_name, args, overrides in recipe["rows"]:
-        stats = build_stats(load_run(make_run(runs, run_name, args, overrides, small)))
+        stats = stats_of(make_run(runs, run_name, args, overrides, small))
         cells = [label, *(COLUMNS[c][1](stats) for c in recipe["columns"])]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
