@@ -89,11 +89,14 @@ def _claims_rows(markdown: str) -> list[list[str]]:
 def test_claims_table_has_a_verdict_per_claim(report_dir):
     markdown = (report_dir / "report.md").read_text(encoding="utf-8")
     rows = _claims_rows(markdown)
-    assert [r[0] for r in rows] == ["1", "2", "3", "4", "5", "6", "7"]
+    assert [r[0] for r in rows] == [str(i) for i in range(1, 10)]
     stats = _strict_json(report_dir / "stats.json")
     for row, claim in zip(rows, stats["claims"], strict=True):
-        assert row[4] == f"**{claim['verdict']}**"  # pooled, as the paper
-        assert row[-1] == f"**{claim['verdict_participant']}**"
+        # the participant level first (the main verdict), then the paper's pooled method
+        assert row[3].startswith(f"**{claim['verdict_participant']}**")
+        assert row[5].startswith(f"**{claim['verdict']}**")
+        if claim["verdict_detail"]:
+            assert row[5].endswith(f"({claim['verdict_detail']})")
         assert claim["verdict"] in (REPRODUCED, NOT_REPRODUCED, NOT_TESTABLE)
         assert claim["paper"][0]["quote"][:40] in row[2]
 

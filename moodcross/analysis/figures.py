@@ -138,20 +138,40 @@ def fig5(stats: dict[str, Any]) -> Figure:
     return fig
 
 
+#: below this top (% incl. the interval) an action's panel gets its own y scale: BRAKE shares of
+#: 0-3% are flat lines on a 0-100% axis
+OWN_SCALE_BELOW = 20.0
+
+
+def _top(freq: dict[str, Any], action: str) -> float:
+    highs = [freq["share_ci"][m][d][action][1] for m in MODELS for d in MOODS]
+    return max((100 * h for h in highs if h is not None), default=0.0)
+
+
+def own_scale(freq: dict[str, Any], action: str) -> bool:
+    """True if the action's panel is drawn on its own (zoomed) y scale."""
+    return _top(freq, action) < OWN_SCALE_BELOW
+
+
 def _action_panels(axes: list[Any], freq: dict[str, Any], label_fn: Any) -> None:
-    """One panel per action: share per model and mood with 95% Wilson intervals, y to 100%."""
+    """One panel per action: share per model and mood with 95% Wilson intervals, y to 100%,
+    or on the panel's own scale when every share and interval stays below 20%."""
     w = 0.36
     for ax, action in zip(axes, ACTIONS, strict=True):
+        zoom = own_scale(freq, action)
         for j, model in enumerate(MODELS):
             xs = [i + (j - 0.5) * w for i in range(2)]
             shares = [freq["shares"][model][mood][action] for mood in MOODS]
             cis = [freq["share_ci"][model][mood][action] for mood in MOODS]
             vals = [None if v is None else 100 * v for v in shares]
             errs = [interval(v, *ci) for v, ci in zip(shares, cis, strict=True)]
-            bars(ax, xs, vals, errs, [COLORS[model]] * 2, w, fmt="{:.0f}")
+            bars(ax, xs, vals, errs, [COLORS[model]] * 2, w, fmt="{:.1f}" if zoom else "{:.0f}")
         ax.set_xticks(range(2), [label_fn(mood, action) for mood in MOODS], fontsize=8)
-        ax.set_ylim(0, 112)  # shares end at 100%; room for the value labels
-        ax.set_yticks(range(0, 101, 20))
+        if zoom:
+            ax.set_ylim(0, max(1.0, _top(freq, action)) * 1.35)
+        else:
+            ax.set_ylim(0, 112)  # shares end at 100%; room for the value labels
+            ax.set_yticks(range(0, 101, 20))
 
 
 def _action_figure(freq: dict[str, Any], title: str) -> Figure:
@@ -161,7 +181,7 @@ def _action_figure(freq: dict[str, Any], title: str) -> Figure:
         axes, freq, lambda mood, action: f"{LABELS[mood]}\np {pval(per[mood][action]['p_value'])}"
     )
     for ax, action in zip(axes, ACTIONS, strict=True):
-        ax.set_title(action, fontsize=10)
+        ax.set_title(action + (" (own scale)" if own_scale(freq, action) else ""), fontsize=10)
     axes[0].set_ylabel("share of decisions (%)")
     legend(axes[0], MODELS, loc="upper center", ncols=2)
     n = {m: sum(sum(freq["counts"][m][d].values()) for d in MOODS) for m in MODELS}
@@ -232,8 +252,9 @@ def fig9(stats: dict[str, Any]) -> Figure:
             f"{pval(chi[mood]['p_value'])}",
         )
         for ax, action in zip(row, ACTIONS, strict=True):
-            ax.set_title(f"{action} at decision point {1 if point == 'start' else 2} ({point})",
-                         fontsize=9)
+            zoom = " (own scale)" if own_scale(freq, action) else ""
+            ax.set_title(f"{action} at decision point {1 if point == 'start' else 2} ({point})"
+                         + zoom, fontsize=9)
         row[0].set_ylabel("share of decisions (%)")
     legend(grid[0][0], MODELS, loc="upper center", ncols=2)
     fig.suptitle("Fig. 9: actions at decision points 1-2 per model and music "
