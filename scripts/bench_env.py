@@ -14,6 +14,8 @@ import argparse
 import json
 import time
 
+from machine import machine  # scripts/machine.py: which machine a figure came from
+
 from sumo_net.env import CrossingEnv
 
 
@@ -55,7 +57,8 @@ def main() -> None:
           f"{decisions / opts.trials:.2f} per trial)")
     print(f"worker-process env   {worker_rate:.1f} trials/s  "
           f"({worker_rate / rate:.0%} of in-process; goal >= 60%), start-up {startup:.2f} s")
-    print(json.dumps({"trials_per_s": round(rate, 1), "worker_trials_per_s": round(worker_rate, 1),
+    print(json.dumps({"machine": machine(),
+                      "trials_per_s": round(rate, 1), "worker_trials_per_s": round(worker_rate, 1),
                       "worker_ratio": round(worker_rate / rate, 3),
                       "decisions_per_s": round(decisions / wall, 1),
                       "worker_startup_s": round(startup, 2)}))

@@ -22,6 +22,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from machine import machine  # scripts/machine.py: which machine a figure came from
+
 STUDY = "participants = 6\nblocks = 4\ntrials_per_block = 10\nexplore_blocks = 2\nseed = 3\n"
 
 
@@ -128,7 +130,7 @@ def main() -> None:
         "processes_left": orphans,
         "runs": k,
     }
-    print(json.dumps(result))
+    print(json.dumps(result | {"machine": machine()}))
 
 
 if __name__ == "__main__":

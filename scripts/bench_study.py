@@ -20,6 +20,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from machine import machine  # scripts/machine.py: which machine a figure came from
+
 
 def measure(participants: int, workers: int) -> dict[str, float]:
     """In this (fresh) process: run the study, report wall time and the workers' peak RSS."""
@@ -56,7 +58,8 @@ def main() -> None:
     per = results[1]["wall_s"] / opts.participants
     print(f"per participant    {per:.2f} s (1 worker)")
     print("goal               <= 30 s with 2 workers, <= 600 MB per worker")
-    print(json.dumps({"wall_s_1_worker": round(results[1]["wall_s"], 2),
+    print(json.dumps({"machine": machine(),
+                      "wall_s_1_worker": round(results[1]["wall_s"], 2),
                       "wall_s_2_workers": round(results[2]["wall_s"], 2),
                       "per_participant_s": round(per, 3),
                       "peak_rss_mb": round(max(r["peak_rss_mb"] for r in results.values()), 1)}))

@@ -25,6 +25,7 @@ import time
 
 import libsumo
 import numpy as np
+from machine import machine  # scripts/machine.py: which machine a figure came from
 
 from drivers.base import DriverCommand, DriverView, Mood
 from drivers.mood import make_mood_driver
@@ -127,7 +128,8 @@ def main() -> None:
     act, bare_step = mood_act_seconds(), b / n_steps
     print(f"mood driver act()    {act * 1e6:.1f} us/call = {act / bare_step:.2f} bare SUMO steps "
           f"({bare_step * 1e6:.1f} us)")
-    print(json.dumps({"world_trials_per_s": round(1 / w, 1), "bare_trials_per_s": round(1 / b, 1),
+    print(json.dumps({"machine": machine(),
+                      "world_trials_per_s": round(1 / w, 1), "bare_trials_per_s": round(1 / b, 1),
                       "overhead": round(w / b, 3), "mood_act_us": round(act * 1e6, 2),
                       "act_per_sumo_step": round(act / bare_step, 3)}))
 

@@ -51,6 +51,26 @@ RECIPE: dict[str, dict[str, Any]] = {
             ("control, seed 2", "blind-seed2", ["--seed", "2", "--driver", "mood-blind"], {}),
         ],
     },
+    "targets": {  # docs/design.md: the three readings of the paper's update, seeds 0-2
+        "docs": ["docs/design.md"],
+        "columns": ["unaware_aware", "gain_happy_sad", "gain_participant", "claims", "music",
+                    "timed_out", "brake_start"],
+        "rows": [
+            (f"{target}, seed {seed}", f"{target}-seed{seed}", ["--seed", str(seed)],
+             {"agent": {"target": target}})
+            for target in ("q", "mc", "td") for seed in (0, 1, 2)
+        ],
+    },
+    "networks": {  # docs/design.md: two more networks (tests/nets.py), seed 0
+        "docs": ["docs/design.md"],
+        "columns": ["explore_unaware_aware", "gain_happy_sad", "gain_participant", "claims",
+                    "timed_out", "brake_start", "crashes"],
+        "rows": [
+            (f"{net}, {driver}", f"{net}-{driver}",
+             ["--seed", "0", "--net", f"{{nets}}/{net}.toml", "--driver", driver], {})
+            for net in ("long50", "major_minor") for driver in ("mood", "mood-blind")
+        ],
+    },
 }
 #: --small: the settings that make each run a few seconds long (tests of this script)
 SMALL = {"participants": 2, "blocks": 4, "trials_per_block": 3, "explore_blocks": 2,
@@ -87,6 +107,19 @@ def _by_phase(phase: str) -> Callable[[dict[str, Any]], str]:
     return lambda s: f"{fn(s['completion_time']['by_phase'][phase]['mean'])} s"
 
 
+def _phases(*phases: str) -> Callable[[dict[str, Any]], str]:
+    by = lambda s, p: fn(s["completion_time"]["by_phase"][p]["mean"])  # noqa: E731
+    return lambda s: " / ".join(by(s, p) for p in phases)
+
+
+def _pct(x: float | None) -> str:
+    return "n/a" if x is None else f"{100 * x:.1f}%"
+
+
+def _pair(get: Callable[[dict[str, Any], str], float | None]) -> Callable[[dict[str, Any]], str]:
+    return lambda s: f"{_pct(get(s, 'unaware'))} / {_pct(get(s, 'aware'))}"
+
+
 #: column key -> (header, value of one run's stats)
 COLUMNS: dict[str, tuple[str, Callable[[dict[str, Any]], str]]] = {
     "unaware": ("unaware", _by_phase("unaware")),
@@ -105,6 +138,14 @@ COLUMNS: dict[str, tuple[str, Callable[[dict[str, Any]], str]]] = {
                _claims),
     "music": ("claims 1-4, 8 under happy/sad music, participant level", _music),
     "human_time": ("human sad - happy crossing time (explore)", _human),
+    "unaware_aware": ("unaware / aware (s)", _phases("unaware", "aware")),
+    "explore_unaware_aware": ("explore / unaware / aware (s)",
+                              _phases("explore", "unaware", "aware")),
+    "timed_out": ("timed out", lambda s: _pct(s["run"]["timed_out"] / s["run"]["n_trials"])),
+    "brake_start": ("BRAKE at start, unaware / aware", _pair(
+        lambda s, m: s["early_actions"]["start"]["pooled_shares"][m]["BRAKE"])),
+    "crashes": ("crashes unaware / aware", _pair(
+        lambda s, m: s["crashes"]["by_phase"][m]["rate"])),
 }
 
 
@@ -127,12 +168,27 @@ def _finished(run_dir: Path) -> bool:
     return manifest.get("status") == "finished" and (run_dir / "trials.csv").is_file()
 
 
+def _nets(runs: Path) -> Path:
+    """The test networks' specs (tests/nets.py), built once under runs/nets."""
+    from tests.nets import NETWORKS, build
+
+    folder = runs / "nets"
+    if not all((folder / f"{name}.toml").is_file() for name in NETWORKS):
+        folder.mkdir(parents=True, exist_ok=True)
+        for name in NETWORKS:
+            build(folder, name)
+    return folder
+
+
 def make_run(runs: Path, name: str, args: list[str], overrides: dict[str, Any],
              small: bool) -> Path:
     """The run directory `runs/name`, made with `moodcross run` unless it is finished."""
     run_dir = runs / name
     if _finished(run_dir):
         return run_dir
+    if any("{nets}" in a for a in args):
+        nets = str(_nets(runs))
+        args = [a.replace("{nets}", nets) for a in args]
     settings = (SMALL | {"agent": SMALL["agent"] | overrides.get("agent", {})}) if small else {}
     settings |= {k: v for k, v in overrides.items() if k != "agent" or not small}
     command = [sys.executable, "-c", "import sys; from moodcross.cli import main; "

@@ -18,11 +18,14 @@ from moodcross.analysis.synth import write_synthetic_run
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def docs_tables() -> ModuleType:
+def docs_tables(only: str | None = None) -> ModuleType:
+    """The script as a module; `only` keeps one table of its recipe (the fast tests)."""
     spec = importlib.util.spec_from_file_location("docs_tables", ROOT / "scripts" /
                                                   "docs_tables.py")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
+    if only is not None:
+        module.RECIPE = {only: module.RECIPE[only]}
     return module
 
 
@@ -47,7 +50,7 @@ def _table(text: str, name: str) -> str:
 
 
 def test_check_fails_naming_the_table_when_a_number_is_changed_by_hand(tmp_path, capsys):
-    dt = docs_tables()
+    dt = docs_tables("defaults")
     docs, runs = copy_docs(tmp_path / "docs", dt), tmp_path / "runs"
     synthetic_runs(runs, dt)
     assert dt.run(docs, runs, check=False, small=True) == []  # writes the tables
@@ -69,7 +72,7 @@ def test_check_fails_naming_the_table_when_a_number_is_changed_by_hand(tmp_path,
 
 
 def test_a_doc_without_the_markers_is_named(tmp_path):
-    dt = docs_tables()
+    dt = docs_tables("defaults")
     docs, runs = copy_docs(tmp_path / "docs", dt), tmp_path / "runs"
     synthetic_runs(runs, dt)
     readme = docs / "README.md"

@@ -246,13 +246,13 @@ def test_run_ends_with_the_report_of_its_real_records(tmp_path: Path) -> None:
     assert set(STATS_KEYS) <= set(stats)
     assert stats["run"]["participants"] == 2 if "participants" in stats["run"] else True
     claims = stats["claims"]
-    assert len(claims) == 7
+    assert [c["id"] for c in claims] == list(range(1, 10))
     verdicts = {"reproduced", "not reproduced", "not testable here"}
     assert all(c["verdict"] in verdicts and c["verdict_participant"] in verdicts
                for c in claims)
     markdown = (report / "report.md").read_text()
     assert markdown.count("**reproduced**") + markdown.count("**not reproduced**") \
-        + markdown.count("**not testable here**") >= 14  # both verdict columns
+        + markdown.count("**not testable here**") >= 18  # both verdict columns
     assert "verdict, participant level" in markdown and "participant_gains.png" in markdown
     # the run table says what the run switched off at the junction
     assert "| junction | priority (right of way by road priority): switched off for the AV " \
