@@ -176,7 +176,10 @@ def session_length(trials: pd.DataFrame, decisions: pd.DataFrame) -> dict[str, A
 
 
 def provenance(run: RunData) -> dict[str, Any]:
-    """What the report's "How this run was made" section prints (stats.json `provenance`)."""
+    """What the report's "How this run was made" section prints (stats.json `provenance`).
+
+    Only what the manifest holds before the report is written (not the run's wall time,
+    which the runner records after it), so a report redone later is the same report."""
     manifest = _read_json(run.run_dir / "manifest.json")
     config = _read_toml(run.run_dir / "config.toml")
     return {
@@ -187,6 +190,5 @@ def provenance(run: RunData) -> dict[str, Any]:
         "driver": driver(config),
         "target": _or_not_recorded(_get(config, "agent.target")),
         "settings": settings(config),
-        "wall_s": _or_not_recorded(_get(manifest, "wall_s")),
         "workers": _or_not_recorded(_get(manifest, "workers")),
     }
