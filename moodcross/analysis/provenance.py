@@ -80,10 +80,13 @@ def _or_not_recorded(value: Any) -> Any:
 
 
 def network(manifest: dict[str, Any] | None, config: dict[str, Any] | None) -> dict[str, Any]:
-    inputs = _get(manifest, "inputs") or {}
-    spec, net = inputs.get("network.spec") or {}, inputs.get("network.net") or {}
-    spec_toml = _read_toml(Path(spec["path"])) if spec.get("path") else None
+    inputs = _get(manifest, "inputs")
+    inputs = inputs if isinstance(inputs, dict) else {}
+    spec, net = (x if isinstance(x, dict) else {} for x in (inputs.get("network.spec"),
+                                                            inputs.get("network.net")))
+    spec_toml = _read_toml(Path(str(spec["path"]))) if spec.get("path") else None
     warnings = _get(manifest, "network_warnings")
+    calibration = _get(spec_toml, "calibration")
     return {
         "name": _or_not_recorded(_get(config, "network.spec")),
         "spec_file": spec.get("path", NOT_RECORDED),
@@ -92,7 +95,7 @@ def network(manifest: dict[str, Any] | None, config: dict[str, Any] | None) -> d
         "net_sha256": net.get("sha256", NOT_RECORDED),
         "junction_control": _or_not_recorded(_get(manifest, "junction_control")),
         "warnings": warnings if isinstance(warnings, list) else NOT_RECORDED,
-        "calibration": _get(spec_toml, "calibration") or NOT_RECORDED,
+        "calibration": calibration if isinstance(calibration, dict) else NOT_RECORDED,
     }
 
 
