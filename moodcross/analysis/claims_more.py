@@ -110,7 +110,8 @@ def _detectable_text(f: dict[str, Any]) -> str:
     values = [v for v in f["detectable"].values() if v is not None]
     if not values:
         return "power: n/a"
-    name = "w" if f["effect_size_name"] == "w" else "|dz|"
+    # no "|": the value lands in a markdown table cell
+    name = "Cohen's w" if f["effect_size_name"] == "w" else "Cohen's dz (either sign)"
     span = _w(min(values)) if min(values) == max(values) else f"{_w(min(values))}-{_w(max(values))}"
     return f"detectable with power {POWER} at alpha {f['alpha_step']:.2g}: {name} >= {span}"
 

@@ -33,9 +33,10 @@ FIGURE_COLUMNS = (
     "human_time_effect_s", "human_time_effect_p", "human_speed_effect_ms",
     "human_speed_effect_p",
 )
-MUSIC_SHORT = {"reproduced": "R", "same direction, not significant": "=",
-               "reversed": "REV", "reversed, not significant": "rev",
-               "mixed directions": "mix", "not testable": "-"}
+MUSIC_SHORT = {"reproduced": "R", "same direction (n.s.)": "=",
+               "reversed": "REV", "reversed (n.s.)": "rev",
+               "mixed directions": "mix", "no difference": "0",
+               "not testable": "-"}
 VERDICT_SHORT = {"reproduced": "yes", "not reproduced": "no", "not testable here": "n/t"}
 
 
@@ -192,7 +193,7 @@ def _header(axes: list[str], rows: list[dict[str, Any]]) -> list[str]:
 MUSIC_LEGEND = ("Under each music, per claim about the aware model's advantage (1-4, 8): its "
                 "status under happy / under sad music: R reproduced, = same direction but not "
                 "significant, REV reversed (significant), rev reversed (not significant), mix "
-                "mixed directions, - not testable.")
+                "mixed directions, 0 no difference (e.g. neither model brakes), - not testable.")
 
 
 def markdown(axes: list[str], rows: list[dict[str, Any]]) -> str:

@@ -23,8 +23,8 @@ WANT_ACTIONS = {"SLOW": -1, "FAST": +1, "BRAKE": +1}  # claim 4's claimed signs 
 WANT_STOPLINE = {"BRAKE": +1, "SLOW": 0, "FAST": 0}  # claim 8: differ in all three, BRAKE up
 
 REPRODUCED = "reproduced"
-STATUSES = (REPRODUCED, "same direction, not significant", "reversed",
-            "reversed, not significant", "mixed directions", "not testable")
+STATUSES = (REPRODUCED, "same direction (n.s.)", "reversed",
+            "reversed (n.s.)", "mixed directions", "no difference", "not testable")
 
 # (label, value, claimed sign: +1 / -1 / 0 = no sign claimed, tests, unit, scale)
 Part = tuple[str, float | None, int, list[dict[str, Any]], str, float]
@@ -69,6 +69,8 @@ def _one(parts: list[Part], alpha: float) -> dict[str, Any]:
     significant = bool(tests) and all(_p_ok(t, alpha) for t in tests)
     if None in values:
         direction = "none"
+    elif all(v == 0 for v, _ in signed):  # e.g. neither model ever brakes there
+        direction = "no difference"
     elif all(v * sign > 0 for v, sign in signed):
         direction = "as claimed"
     elif all(v * sign < 0 for v, sign in signed):
@@ -78,9 +80,10 @@ def _one(parts: list[Part], alpha: float) -> dict[str, Any]:
     status = {
         ("none", True): "not testable", ("none", False): "not testable",
         ("as claimed", True): REPRODUCED,
-        ("as claimed", False): "same direction, not significant",
-        ("reversed", True): "reversed", ("reversed", False): "reversed, not significant",
+        ("as claimed", False): "same direction (n.s.)",
+        ("reversed", True): "reversed", ("reversed", False): "reversed (n.s.)",
         ("mixed", True): "mixed directions", ("mixed", False): "mixed directions",
+        ("no difference", True): "no difference", ("no difference", False): "no difference",
     }[(direction, significant)]
     text = ", ".join(
         f"{label} {'n/a' if v is None else format(scale * v, '+.2f')} {unit}"
