@@ -80,10 +80,13 @@ def _or_not_recorded(value: Any) -> Any:
 
 
 def network(manifest: dict[str, Any] | None, config: dict[str, Any] | None) -> dict[str, Any]:
-    inputs = _get(manifest, "inputs") or {}
-    spec, net = inputs.get("network.spec") or {}, inputs.get("network.net") or {}
-    spec_toml = _read_toml(Path(spec["path"])) if spec.get("path") else None
+    inputs = _get(manifest, "inputs")
+    inputs = inputs if isinstance(inputs, dict) else {}
+    spec, net = (x if isinstance(x, dict) else {} for x in (inputs.get("network.spec"),
+                                                            inputs.get("network.net")))
+    spec_toml = _read_toml(Path(str(spec["path"]))) if spec.get("path") else None
     warnings = _get(manifest, "network_warnings")
+    calibration = _get(spec_toml, "calibration")
     return {
         "name": _or_not_recorded(_get(config, "network.spec")),
         "spec_file": spec.get("path", NOT_RECORDED),
@@ -92,7 +95,7 @@ def network(manifest: dict[str, Any] | None, config: dict[str, Any] | None) -> d
         "net_sha256": net.get("sha256", NOT_RECORDED),
         "junction_control": _or_not_recorded(_get(manifest, "junction_control")),
         "warnings": warnings if isinstance(warnings, list) else NOT_RECORDED,
-        "calibration": _get(spec_toml, "calibration") or NOT_RECORDED,
+        "calibration": calibration if isinstance(calibration, dict) else NOT_RECORDED,
     }
 
 
@@ -176,7 +179,10 @@ def session_length(trials: pd.DataFrame, decisions: pd.DataFrame) -> dict[str, A
 
 
 def provenance(run: RunData) -> dict[str, Any]:
-    """What the report's "How this run was made" section prints (stats.json `provenance`)."""
+    """What the report's "How this run was made" section prints (stats.json `provenance`).
+
+    Only what the manifest holds before the report is written (not the run's wall time,
+    which the runner records after it), so a report redone later is the same report."""
     manifest = _read_json(run.run_dir / "manifest.json")
     config = _read_toml(run.run_dir / "config.toml")
     return {
@@ -187,6 +193,5 @@ def provenance(run: RunData) -> dict[str, Any]:
         "driver": driver(config),
         "target": _or_not_recorded(_get(config, "agent.target")),
         "settings": settings(config),
-        "wall_s": _or_not_recorded(_get(manifest, "wall_s")),
         "workers": _or_not_recorded(_get(manifest, "workers")),
     }
