@@ -194,6 +194,17 @@ def cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_view(args: argparse.Namespace) -> int:
+    from moodcross.view import view
+
+    shot = view(Path(args.run_dir), args.participant, args.trial,
+                screenshot=Path(args.screenshot) if args.screenshot else None, at=args.at,
+                delay_ms=args.delay)
+    if shot is not None:
+        print(f"screenshot written to {shot}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="moodcross",
@@ -251,6 +262,18 @@ def build_parser() -> argparse.ArgumentParser:
                         help="only this participant (default: all)")
     export.add_argument("--trial", type=int, metavar="K", help="only this trial (1-based)")
     export.set_defaults(func=cmd_export)
+
+    view = sub.add_parser("view", help="watch a recorded trial in sumo-gui (through TraCI)")
+    view.add_argument("run_dir", help="a run directory written by `moodcross run`")
+    view.add_argument("--participant", type=int, required=True, metavar="N")
+    view.add_argument("--trial", type=int, required=True, metavar="K", help="1-based")
+    view.add_argument("--screenshot", metavar="FILE",
+                      help="write the view to FILE (png) and close, without waiting")
+    view.add_argument("--at", type=float, metavar="SECONDS",
+                      help="the screenshot's moment (default: when the cars are closest)")
+    view.add_argument("--delay", type=float, metavar="MS",
+                      help="sumo-gui's delay per step (default: real time)")
+    view.set_defaults(func=cmd_view)
 
     drivers = sub.add_parser("drivers", help="list the installed human-driver plugins")
     drivers.set_defaults(func=cmd_drivers)

@@ -124,7 +124,7 @@ class World:
         self._owner = os.getpid()
         self._tmp = _ScratchDir(self._owner)
         additional = Path(self._tmp.name) / "cars.add.xml"
-        additional.write_text(_additional_xml(spec), encoding="utf-8")
+        additional.write_text(additional_xml(spec), encoding="utf-8")
         background = ["-r", str(spec.route_file)] if spec.route_file else []
         self._args = [
             "-n", str(spec.net_file), *background, "--additional-files", str(additional),
@@ -368,7 +368,7 @@ def footprints_overlap(a: list[tuple[float, float]], b: list[tuple[float, float]
     return True
 
 
-def _additional_xml(spec: NetworkSpec) -> str:
+def additional_xml(spec: NetworkSpec) -> str:
     """vTypes (deterministic: sigma 0, no speed deviation) and the two routes. Built with an
     XML library, which escapes every value: the edge IDs come from a user's network file."""
     import xml.etree.ElementTree as ET

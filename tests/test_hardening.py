@@ -20,7 +20,7 @@ import pytest
 from drivers.base import CommandKind, DriverCommand, NonFiniteCommand
 from moodcross.cli import build_parser, main
 from moodcross.runner import settings_from_cli
-from sumo_net.world import _additional_xml
+from sumo_net.world import additional_xml
 
 SMALL = "participants = 2\nblocks = 4\ntrials_per_block = 1\nexplore_blocks = 2\nseed = 5\n"
 REPLAY = "time,position\n0,0\n0.1,0.5\n0.2,1.2\n0.3,2.0\n"
@@ -112,7 +112,7 @@ def test_the_additional_file_escapes_what_the_network_names(crossing) -> None:
     injected = 'C2N"/><edgeData id="inj" file="/tmp/INJECTED.xml" period="1"/><r a="'
     spec = dataclasses.replace(crossing, human=dataclasses.replace(
         crossing.human, route=("S2C", injected)))
-    root = ET.fromstring(_additional_xml(spec))
+    root = ET.fromstring(additional_xml(spec))
     assert [e.tag for e in root] == ["vType", "route", "vType", "route"]
     assert root[3].get("edges") == f"S2C {injected}"
 
