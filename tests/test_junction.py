@@ -160,3 +160,14 @@ def test_play_takes_junction_and_refuses_a_wrong_one_before_any_window(town, tmp
                  str(town), "--junction", "99"]) == 2
     err = capsys.readouterr().err
     assert "junction '99' does not exist" in err and err.count("\n") == 1
+
+
+def test_a_hand_made_crossing_gets_the_routes_its_spec_would_name(tmp_path):
+    from tests.conftest import write_net
+    from tests.nets import LONG_EDGES, LONG_NODES
+
+    net = write_net(tmp_path, LONG_NODES, LONG_EDGES, name="long")
+    spec = load_network(net, junction="C")
+    # the straight pair, the AV with the human coming from its right (as the shipped spec)
+    assert spec.av.route == ("W2C", "C2E") and spec.human.route == ("S2C", "C2N")
+    assert [j for j, _ in junctions(net)] == ["C"]
