@@ -4,24 +4,27 @@ mistake (each package's one error class) becomes one line on stderr and exit sta
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import errno
 import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import NoReturn
 
-from drivers.base import DriverError
-from sumo_net.errors import NetworkError
-
 # Each package's one error class, looked up only if that package was imported: an error
 # class of a module that never loaded cannot have been raised, and check-net should not pay
-# for importing torch or matplotlib.
-_ERROR_CLASSES = (("av_agent", "AgentError"), ("moodcross.errors", "MoodcrossError"),
+# for importing torch or matplotlib. Nothing heavy is imported at module level either, so a
+# Ctrl-C in the first moments already meets main()'s handler.
+_ERROR_CLASSES = (("sumo_net.errors", "NetworkError"), ("drivers.base", "DriverError"),
+                  ("av_agent", "AgentError"), ("moodcross.errors", "MoodcrossError"),
                   ("moodcross.analysis.report", "ReportError"))
+# the disk, not the code: one line, no traceback
+_DISK_ERRORS = (errno.ENOSPC, errno.EDQUOT, errno.EROFS)
 
 
 def _is_user_error(exc: BaseException) -> bool:
-    classes: list[type[BaseException]] = [NetworkError, DriverError]
+    classes: list[type[BaseException]] = []
     for module, name in _ERROR_CLASSES:
         found = getattr(sys.modules.get(module), name, None)
         if isinstance(found, type):
@@ -32,6 +35,12 @@ def _is_user_error(exc: BaseException) -> bool:
 def looks_like_file(net: str) -> bool:
     """A `--net` value naming a file (a spec .toml or a .net.xml), not a shipped name."""
     return net.endswith((".toml", ".xml")) or os.sep in net or "/" in net
+
+
+def _network_error(message: str) -> Exception:
+    from sumo_net.errors import NetworkError  # on use: the module loads sumo_net
+
+    return NetworkError(message)
 
 
 def _edges(text: str) -> list[str]:
@@ -57,9 +66,9 @@ def network_overrides(args: argparse.Namespace) -> dict[str, object]:
     other, so a flag of one kind clears the other kind set in a config file. A `--net` file
     that does not exist is reported as missing first, before anything about its routes."""
     if args.net is not None and looks_like_file(args.net) and not os.path.exists(args.net):
-        raise NetworkError(f"{args.net}: file not found")
+        raise _network_error(f"{args.net}: file not found")
     if args.junction is not None and (args.av_route or args.human_route):
-        raise NetworkError("give --junction or --av-route/--human-route, not both")
+        raise _network_error("give --junction or --av-route/--human-route, not both")
     av = tuple(args.av_route) if args.av_route else None
     human = tuple(args.human_route) if args.human_route else None
     junction = args.junction
@@ -77,7 +86,7 @@ def cmd_check_net(args: argparse.Namespace) -> int:
     source = args.spec
     bare = source is not None and Path(source).name.endswith(".net.xml")
     if bare and not Path(source).exists():
-        raise NetworkError(f"{source}: file not found")
+        raise _network_error(f"{source}: file not found")
     if args.junction is None and not args.av_route and not args.human_route and (
             bare or (source is not None and _spec_without_routes(Path(source)))):
         return _list_junctions(source, junctions(source))
@@ -103,7 +112,7 @@ def _spec_without_routes(path: Path) -> bool:
 
 def _list_junctions(source: str, found: list) -> int:  # type: ignore[type-arg]
     if not found:
-        raise NetworkError(f"{source}: no junction has two car movements on crossing "
+        raise _network_error(f"{source}: no junction has two car movements on crossing "
                            "approaches that make a usable crossing; give --av-route and "
                            "--human-route (docs/networks.md)")
     print(f"{source}: {len(found)} junction(s) with a crossing pair (moodcross check-net "
@@ -180,8 +189,49 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
     from moodcross.analysis.compare import write_comparison
 
-    out = write_comparison([Path(d) for d in args.run_dirs], Path(args.out))
+    out = write_comparison([Path(d) for d in args.run_dirs], Path(args.out), echo=print)
     print(f"comparison written to {out / 'comparison.md'}")
+    return 0
+
+
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from tqdm import tqdm
+
+    from moodcross.calibrate import calibrate, report_lines, write_outputs
+    from moodcross.targets import load_targets
+
+    if (args.targets is None) == (args.from_study is None):
+        raise _network_error("give a targets file or --from STUDY_DIR (one of the two)")
+    if args.from_study is not None:
+        return _calibrate_from(args)
+    targets = load_targets(args.targets)
+    if args.seed is not None:
+        targets = dataclasses.replace(targets, seed=args.seed)
+    if args.evaluations is not None:
+        targets = dataclasses.replace(targets, evaluations=args.evaluations)
+    from moodcross.errors import MoodcrossError
+
+    out = Path(args.out)
+    if out.exists() and (not out.is_dir() or any(out.iterdir())):
+        raise MoodcrossError(f"{out}: exists and is not empty; give a new --out")
+    bar = tqdm(total=targets.evaluations, desc="calibrate", unit="eval", disable=args.quiet,
+               leave=False)
+
+    def progress(count: int, best: float) -> None:
+        bar.n = min(count, targets.evaluations)
+        bar.set_postfix(best=f"{best:.3g}", refresh=False)
+        bar.refresh()
+
+    result = calibrate(targets, progress=progress)
+    bar.close()
+    write_outputs(out, targets, result)
+    print("\n".join(report_lines(targets, result.achieved)))
+    for key, value in result.values.items():
+        print(f"  {key} = {value:.3f}")
+    print(f"{result.evaluations} evaluations; wrote {out}/network.toml, driver.toml, study.toml "
+          f"and calibration.json (run it: moodcross run --config {out}/study.toml)")
     return 0
 
 
@@ -205,6 +255,36 @@ def cmd_view(args: argparse.Namespace) -> int:
     return 0
 
 
+def _calibrate_from(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from tqdm import tqdm
+
+    from moodcross.errors import MoodcrossError
+    from moodcross.fit_recorded import fit_lines, fit_recording, load_recording, write_fit
+
+    out = Path(args.out)
+    if out.exists() and (not out.is_dir() or any(out.iterdir())):
+        raise MoodcrossError(f"{out}: exists and is not empty; give a new --out")
+    recorded = load_recording(Path(args.from_study))
+    budget = args.evaluations or 60
+    bar = tqdm(total=budget, desc="fit", unit="eval", disable=args.quiet, leave=False)
+
+    def progress(count: int, best: float) -> None:
+        bar.n = min(count, budget)
+        bar.set_postfix(best=f"{best:.3g}", refresh=False)
+        bar.refresh()
+
+    fit = fit_recording(recorded, evaluations=budget, seed=args.seed or 0, progress=progress)
+    bar.close()
+    write_fit(out, Path(args.from_study), recorded, fit, "mood")
+    print("\n".join(fit_lines(fit)))
+    for key, value in fit.values.items():
+        print(f"  {key} = {value:.3f}")
+    print(f"{fit.evaluations} evaluations; wrote {out}/driver.toml, study.toml and fit.json")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="moodcross",
@@ -217,6 +297,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--driver", help="human-driver plugin (see `moodcross drivers`)")
     run.add_argument("--driver-param", action="append", default=[], metavar="KEY=VALUE",
                      help="a driver parameter; repeatable")
+    run.add_argument("--driver-params", metavar="FILE",
+                     help="driver parameters from a TOML file ([driver.params], as written by "
+                     "`moodcross calibrate`); --driver-param overrides them")
     run.add_argument("--workers", type=int, help="worker processes (default: number of cores)")
     run.add_argument("--out", help="run directory (default: runs/<net>-<driver>-seed<N>)")
     run.add_argument("--resume", action="store_true", help="continue an interrupted run")
@@ -245,6 +328,17 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--out", default="comparison",
                          help="output directory (default: ./comparison)")
     compare.set_defaults(func=cmd_compare)
+
+    cal = sub.add_parser("calibrate", help="fit a world and a driver to declared targets")
+    cal.add_argument("targets", nargs="?", default=None,
+                     help="targets file (TOML), e.g. moodcross/paper_targets.toml")
+    cal.add_argument("--from", dest="from_study", metavar="STUDY_DIR",
+                     help="fit the mood driver (music effect included) to recorded trials")
+    cal.add_argument("--out", required=True, help="new directory for the calibrated files")
+    cal.add_argument("--seed", type=int, help="override the file's seed")
+    cal.add_argument("--evaluations", type=int, help="override the file's evaluation budget")
+    cal.add_argument("--quiet", action="store_true", help="no progress bar")
+    cal.set_defaults(func=cmd_calibrate)
 
     check = sub.add_parser("check-net", help="validate a network and show its crossing")
     check.add_argument("spec", nargs="?", default=None,
@@ -302,12 +396,24 @@ def _attach_route_values(argv: Sequence[str]) -> list[str]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:  # before a run's own handler is installed, or after it
+        print("moodcross: interrupted", file=sys.stderr)
+        return 130
+
+
+def _main(argv: Sequence[str] | None) -> int:
     argv = _attach_route_values(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
     args.argv = ["moodcross", *(sys.argv[1:] if argv is None else argv)]
     try:
         return int(args.func(args))
     except Exception as exc:
+        if isinstance(exc, OSError) and exc.errno in _DISK_ERRORS:
+            print(f"moodcross: error: {exc.filename or 'a file'}: cannot write: "
+                  f"{exc.strerror}", file=sys.stderr)
+            return 2
         if not _is_user_error(exc):
             raise
         code = getattr(exc, "exit_code", None)  # a run stopped by a signal: 128 + signal
@@ -319,9 +425,6 @@ def main(argv: Sequence[str] | None = None) -> int:
             sys.stderr.flush()
             os._exit(code)
         return int(code or 2)
-    except KeyboardInterrupt:
-        print("moodcross: interrupted", file=sys.stderr)
-        return 130
 
 
 if __name__ == "__main__":

@@ -137,7 +137,7 @@ def _drive(traci, spec: NetworkSpec, trace: TrialTrace, screenshot: Path | None,
     for vid, car in (("av", spec.av), ("human", spec.human)):
         lane = (spec.av_path if vid == "av" else spec.human_path).lanes[0]
         traci.vehicle.add(vid, f"{vid}_route", typeID=f"{vid}_type", depart="now",
-                          departLane=lane.rsplit("_", 1)[1], departPos=repr(car.length),
+                          departLane=lane.rsplit("_", 1)[1], departPos=repr(car.depart_arc),
                           departSpeed="0")
         traci.vehicle.setSpeedMode(vid, 0)
     xs = [c.x for _, cars in trace.steps for c in cars]
