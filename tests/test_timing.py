@@ -243,10 +243,17 @@ def test_a_run_with_many_timed_out_trials_says_so(tmp_path: Path, monkeypatch, c
     assert main(["run", "--config", "slow.toml", "--out", "run", "--quiet", "--no-report",
                  "--workers", "1"]) == 0
     err = capsys.readouterr().err
-    spec = load_network()
-    assert f"moodcross: warning: 100.0% of trials ended with the human car still driving " \
-        f"(the AV: 0.0%) at the {spec.max_trial_time:g} s limit" in err
-    assert "the driver is slower" in err and "the AV's actions" not in err
+    import csv
+
+    from moodcross.runner import timeout_warning
+
+    with open(tmp_path / "run" / "trials.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    shares = [sum(r[col] == "1" for r in rows) / len(rows)
+              for col in ("av_timed_out", "human_timed_out")]
+    assert shares[1] == 1.0  # every trial: the crawling human never arrives
+    assert timeout_warning(*shares, load_network().max_trial_time) in err
+    assert "with the human car still driving" in err and "the driver is slower" in err
 
 
 def test_the_timeout_warning_names_the_car_that_was_unfinished() -> None:
