@@ -134,10 +134,13 @@ def resimulate(run_dir: Path, participant: int, trials: Iterable[int]) -> Iterat
         trace = current[0]
         if trace is None:
             return
+        # a car whose trial is over (its route's end, or the spec's `finish` arc, past which
+        # SUMO lets it drive off) is out of the trace, as SUMO's output drops arrived cars
+        done = {"av": snap.av_done, "human": snap.human_done}
         cars = [VehicleState(v, *libsumo.vehicle.getPosition(v), libsumo.vehicle.getAngle(v),
                              libsumo.vehicle.getSpeed(v), libsumo.vehicle.getLaneID(v),
                              libsumo.vehicle.getLanePosition(v))
-                for v in libsumo.vehicle.getIDList()]
+                for v in libsumo.vehicle.getIDList() if not done.get(v, False)]
         trace.steps.append((snap.time, cars))
         trace.snapshots.append(snap)
 
