@@ -8,6 +8,7 @@ plain Python values go in, so it loads with ``torch.load(weights_only=True)``.
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -25,6 +26,9 @@ FORMAT = "moodcross.av_agent.learner_pair/1"
 def save(pair: LearnerPair, path: Path) -> None:
     t = pair.trainer
     memory = pair.memory.state()
+    # serialised in memory, then written by Python: a full disk is then an OSError naming
+    # the file (ENOSPC), where torch's own zip writer raises a bare RuntimeError
+    buffer = io.BytesIO()
     torch.save({
         "format": FORMAT,
         "config": pair.config.to_dict(),
@@ -39,7 +43,12 @@ def save(pair: LearnerPair, path: Path) -> None:
         "replay_rng": pair.replay_rng.bit_generator.state,
         "action_rng": pair.action_rng.bit_generator.state,
         "state_dict": pair.state_dict(),  # for readers that only want the weights
-    }, path)
+    }, buffer)
+    try:
+        with open(path, "wb") as fh:
+            fh.write(buffer.getbuffer())
+    except OSError as exc:  # the error of a failed flush names no file
+        raise OSError(exc.errno, exc.strerror, str(path)) from None
 
 
 def load(cls: type[LearnerPair], path: Path) -> LearnerPair:

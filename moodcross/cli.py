@@ -206,10 +206,33 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
 
 
+# What each command imports first, with Ctrl-C held back: an interrupt inside torch's import
+# (C++ calling back into Python) aborts the interpreter with a screen of frames instead of
+# a KeyboardInterrupt; held back, it arrives as one once the import is done.
+_PRELOAD = {"run": ("moodcross.runner", "moodcross.analysis.report"),
+            "sweep": ("moodcross.sweep", "moodcross.runner", "moodcross.analysis.compare"),
+            "play": ("moodcross.runner",), "report": ("moodcross.analysis.report",),
+            "compare": ("moodcross.analysis.compare",)}
+
+
+def _preload(args: argparse.Namespace) -> None:
+    import importlib
+
+    from moodcross.stopping import blocked_signals
+
+    modules = _PRELOAD.get(args.command, ())
+    if getattr(args, "no_report", False):
+        modules = tuple(m for m in modules if m != "moodcross.analysis.report")
+    with blocked_signals():
+        for module in modules:
+            importlib.import_module(module)
+
+
 def _main(argv: Sequence[str] | None) -> int:
     argv = _attach_route_values(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
     args.argv = ["moodcross", *(sys.argv[1:] if argv is None else argv)]
+    _preload(args)
     try:
         return int(args.func(args))
     except Exception as exc:

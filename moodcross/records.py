@@ -11,10 +11,11 @@ what the agent observed, as float32), so tables compare bit for bit.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -74,6 +75,18 @@ def checkpoint_path(run_dir: Path, participant: int) -> Path:
     return run_dir / "checkpoints" / f"p{participant:03d}.pt"
 
 
+@contextlib.contextmanager
+def _naming(path: Path | str) -> Iterator[None]:
+    """An OSError of a write or flush (a full disk) with the file's name, which a failed
+    flush does not carry."""
+    try:
+        yield
+    except OSError as exc:
+        if exc.filename is not None:
+            raise
+        raise OSError(exc.errno, exc.strerror, str(path)) from None
+
+
 class PartWriter:
     """Appends one participant's rows to its part files, flushing after every trial."""
 
@@ -85,16 +98,21 @@ class PartWriter:
 
     def write_trial(self, trial_row: Row, decision_rows: Sequence[Row]) -> None:
         check_finite(trial_row, decision_rows)
-        self._decisions.write(format_rows(decision_rows))
-        self._decisions.flush()
-        self._trials.write(format_rows([trial_row]))
-        self._trials.flush()
+        with _naming(self._decisions.name):
+            self._decisions.write(format_rows(decision_rows))
+            self._decisions.flush()
+        with _naming(self._trials.name):
+            self._trials.write(format_rows([trial_row]))
+            self._trials.flush()
 
     def close(self) -> None:
         for f in (self._decisions, self._trials):
-            f.flush()
-            os.fsync(f.fileno())
-            f.close()
+            with _naming(f.name):
+                try:
+                    f.flush()
+                    os.fsync(f.fileno())
+                finally:
+                    f.close()
 
 
 def read_lines(path: Path) -> list[str]:
@@ -172,7 +190,7 @@ def merge_parts(run_dir: Path, participants: int | Iterable[int]) -> None:
 
 def _atomic_write(path: Path, text: str) -> None:
     tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w", encoding="utf-8", newline="") as f:
+    with _naming(tmp), open(tmp, "w", encoding="utf-8", newline="") as f:
         f.write(text)
         f.flush()
         os.fsync(f.fileno())

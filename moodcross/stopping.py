@@ -9,6 +9,7 @@ their parent through PR_SET_PDEATHSIG on Linux and a parent-pid watchdog everywh
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import os
 import signal
@@ -16,7 +17,7 @@ import sys
 import tempfile
 import threading
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from types import FrameType
 from typing import Any
 
@@ -85,10 +86,25 @@ class StopSignals:
 
 # -- in each worker process ----------------------------------------------------------------
 
+@contextlib.contextmanager
+def blocked_signals() -> Iterator[None]:
+    """SIGINT and SIGTERM held back in this thread (and in processes forked meanwhile)."""
+    if not hasattr(signal, "pthread_sigmask"):  # Windows: workers are spawned, not forked
+        yield
+        return
+    before = signal.pthread_sigmask(signal.SIG_BLOCK, _SIGNALS)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, before)
+
+
 def init_worker(parent: int, tmp_dir: str | None) -> None:
     """Worker initializer: ignore Ctrl-C, die on SIGTERM and with the parent."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    if hasattr(signal, "pthread_sigmask"):  # forked with them blocked (blocked_signals)
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, _SIGNALS)
     if sys.platform.startswith("linux"):
         try:
             libc = ctypes.CDLL(None, use_errno=True)

@@ -27,7 +27,7 @@ from moodcross.records import (
     read_lines,
 )
 from moodcross.session import ParticipantFailed, ResumingWriter, run_participant
-from moodcross.stopping import StopSignals, init_worker, kill_now, terminate
+from moodcross.stopping import StopSignals, blocked_signals, init_worker, kill_now, terminate
 
 _messages = None  # set in each worker process by _init
 _DISK_FULL = (errno.ENOSPC, errno.EDQUOT, errno.EROFS)
@@ -116,8 +116,12 @@ def run_processes(config: StudyConfig, pending: Sequence[int], run_dir: Path, wo
             else:
                 progress.trial()
 
-    futures: dict[Future, int] = {pool.submit(participant_job, config, p, str(run_dir)): p
-                                  for p in pending}
+    # workers are forked while submitting: born with SIGINT/SIGTERM blocked, so a Ctrl-C in
+    # that moment waits for their initializer (which ignores it) instead of killing a new
+    # worker with a traceback; here it is delivered as soon as the mask is restored
+    with blocked_signals():
+        futures: dict[Future, int] = {pool.submit(participant_job, config, p, str(run_dir)): p
+                                      for p in pending}
     remaining = set(futures)
     try:
         while remaining and stop.signum is None:

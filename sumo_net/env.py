@@ -11,7 +11,7 @@ import numpy as np
 from gymnasium.error import ClosedEnvironmentError, InvalidAction, ResetNeeded
 
 from drivers.base import Mood
-from drivers.registry import load_driver
+from drivers.registry import load_driver, make_driver
 from sumo_net.arguments import check_bool, check_network, check_params, check_seed, check_str
 from sumo_net.env_worker import RemoteTrial, open_trial
 from sumo_net.errors import NetworkError
@@ -171,6 +171,11 @@ class CrossingEnv(gym.Env):
             require_pygame()
         load_driver(driver)  # an unknown driver fails here, before any simulation starts
         self.spec_net = spec = network_spec(network)
+        # bad parameters (a missing replay file, a replay at another step) fail here, not at
+        # the first reset; the participant itself is drawn later
+        probe = make_driver(driver, dict(driver_params or {}), np.random.default_rng(0))
+        if callable(getattr(probe, "check_step", None)):
+            probe.check_step(spec.step_length)
         self.brake_wait_from = brake_wait_from
         self.reward_mode = reward_mode
         self.render_mode = render_mode

@@ -155,3 +155,43 @@ def test_bad_constructor_arguments() -> None:
         LearnerPair({"gamma": 0.9}, 0)  # type: ignore[arg-type]
     with pytest.raises(AgentError, match="empty memory"):
         LearnerPair(AgentConfig(), 0).train()
+
+
+def _tampered(path, change) -> None:
+    raw = torch.load(path, weights_only=True)
+    change(raw)
+    torch.save(raw, path)
+
+
+@pytest.mark.parametrize(("write", "words"), [
+    (lambda p: p.write_bytes(b"\x00\xff garbage, not a torch file"), "not a readable checkpoint"),
+    (lambda p: p.write_bytes(b""), "not a readable checkpoint"),
+    (lambda p: _tampered(p, lambda raw: raw.update(flat=torch.zeros(3))), "damaged checkpoint"),
+    (lambda p: _tampered(p, lambda raw: raw["memory"].clear()), "damaged checkpoint"),
+    (lambda p: _tampered(p, lambda raw: raw.pop("steps")), "damaged checkpoint"),
+    (lambda p: _tampered(p, lambda raw: raw.update(config={"gamma": 7})), "damaged checkpoint"),
+])
+def test_a_garbage_or_tampered_checkpoint_names_the_file(tmp_path, write, words) -> None:
+    path = tmp_path / "p000.agent-3.pt"
+    pair = LearnerPair(AgentConfig(), 0)
+    run(pair, 2)
+    pair.save(path)
+    write(path)
+    with pytest.raises(AgentError, match=words) as info:
+        LearnerPair.load(path)
+    assert str(path) in str(info.value) and "\n" not in str(info.value)
+
+
+def test_a_checkpoint_that_would_run_code_is_refused_without_running_it(tmp_path) -> None:
+    import pickle
+
+    path, marker = tmp_path / "evil.pt", tmp_path / "ran"
+
+    class Evil:
+        def __reduce__(self):
+            return (open, (str(marker), "w"))
+
+    torch.save({"format": "x", "evil": Evil()}, path, pickle_module=pickle)
+    with pytest.raises(AgentError, match="not a readable checkpoint"):
+        LearnerPair.load(path)
+    assert not marker.exists()

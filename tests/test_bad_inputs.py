@@ -5,6 +5,7 @@ problem, a non-zero exit, no traceback, and nothing on disk changed. The CLI run
 from __future__ import annotations
 
 import hashlib
+import os
 import shutil
 import sys
 from collections.abc import Callable
@@ -85,6 +86,13 @@ FILES: dict[str, str | bytes] = {
     "nocfg/readme.txt": "hi",
     "folder.toml/": "",
     "netdir/": "",
+    "nested.toml": "x = " + "[" * 100_000 + "]" * 100_000 + "\n",
+    "sweep_nested.toml": "[axes]\nseed = " + "[" * 100_000 + "]" * 100_000 + "\n",
+    "sweep_inf.toml": "[axes]\nseed = { from = 0, to = inf }\n",
+    "sweep_nan.toml": '[axes]\n"agent.gamma" = { from = 0.1, to = 0.9, step = nan }\n',
+    "sweep_tiny.toml": '[axes]\n"agent.gamma" = { from = 0.0, to = 1e300, step = 1e-300 }\n',
+    "replay_step.csv": "time,position\n0,0\n0.2,1\n0.4,2\n",
+    "drv_ok.py": "from drivers.mood import make_mood_driver as make\n",
 }
 
 
@@ -125,6 +133,44 @@ def damaged_part(root: Path) -> None:
 
 def malformed_part(root: Path) -> None:
     (_made_run(root) / "parts" / "p001.decisions.csv").write_text("1,2,3\n")
+
+
+def user_report_file(root: Path) -> None:
+    (_made_run(root) / "report").mkdir()
+    (root / "old" / "report" / "my_notes.md").write_text("mine")
+
+
+def user_report_figure(root: Path) -> None:
+    (_made_run(root) / "report").mkdir()
+    (root / "old" / "report" / "thesis-figure.png").write_bytes(b"\x89PNG mine")
+
+
+def user_file_in_tmp(root: Path) -> None:
+    (_made_run(root) / "tmp" / "123").mkdir(parents=True)
+    (root / "old" / "tmp" / "123" / "notes.txt").write_text("mine")
+
+
+def user_folder_in_parts(root: Path) -> None:
+    (_made_run(root) / "parts" / "p000.done").mkdir()
+    (root / "old" / "parts" / "p000.done" / "keep.txt").write_text("mine")
+
+
+def fifos(root: Path) -> None:
+    for name in ("pipe.toml", "pipe.csv", "pipe.net.xml"):
+        os.mkfifo(root / name)
+
+
+def code_run(root: Path) -> None:
+    """A run directory, received from someone, whose driver is code outside the plugins."""
+    config = parse_config(SMALL + '[driver]\nname = "drv_ok:make"\n', source="c.toml",
+                          base_dir=root)
+    rundir.unlock(rundir.prepare(root / "code", config, resume=False, force=False))
+
+
+def compare_folder(root: Path) -> None:
+    real_run(root)
+    (root / "cmp").mkdir()
+    (root / "cmp" / "gain_by_my_model.png").write_bytes(b"\x89PNG mine")
 
 
 def real_run(root: Path) -> None:
@@ -297,6 +343,57 @@ CASES: list[tuple[str, list[str], str, Callable[[Path], None] | None]] = [
     ("resume-malformed-part", [*RUN, "--out", "old", "--resume"],
      "p001.decisions.csv:1: not a record with 14 columns", malformed_part),
     ("resume-no-config", [*RUN, "--out", "half", "--resume"], "no config.toml", no_config_run),
+    ("force-report-notes", [*RUN, *S, "--out", "old", "--force"],
+     "holds report/my_notes.md, which moodcross did not write", user_report_file),
+    ("force-report-figure", [*RUN, *S, "--out", "old", "--force"],
+     "holds report/thesis-figure.png, which moodcross did not write", user_report_figure),
+    ("force-tmp-file", [*RUN, *S, "--out", "old", "--force"],
+     "holds tmp/123/notes.txt, which moodcross did not write", user_file_in_tmp),
+    ("force-parts-folder", [*RUN, *S, "--out", "old", "--force"],
+     "holds parts/p000.done, which moodcross did not write", user_folder_in_parts),
+    ("resume-no-manifest", [*RUN, "--out", "old", "--resume"],
+     "manifest.json with the input files' recorded hashes is missing", _made_run),
+    ("resume-foreign-code", [*RUN, "--out", "code", "--resume"],
+     "--resume imports and runs it only if you name it again: add --driver drv_ok:make",
+     code_run),
+    ("replay-step", [*REPLAY, "file=replay_step.csv"],
+     "time step 0.2 s does not match the simulation step 0.1 s", None),
+    # -- files that are no files, and files too deep
+    ("config-nested", [*RUN, "--config", "nested.toml"], "invalid TOML: nested too deeply",
+     None),
+    ("spec-nested", ["check-net", "nested.toml"], "invalid TOML: nested too deeply", None),
+    ("sweep-nested", ["sweep", "sweep_nested.toml", "--out", "sw"],
+     "invalid TOML: nested too deeply", None),
+    ("spec-dev-zero", ["check-net", "/dev/zero"], "/dev/zero: cannot read: it is a device",
+     None),
+    ("config-dev-zero", [*RUN, "--config", "/dev/zero"], "it is a device, not a regular file",
+     None),
+    ("config-fifo", [*RUN, "--config", "pipe.toml"],
+     "pipe.toml: cannot read configuration file: it is a named pipe", fifos),
+    ("net-fifo", [*RUN, "--net", "pipe.toml"], "pipe.toml: cannot read: it is a named pipe",
+     fifos),
+    ("net-xml-fifo", [*RUN, "--net", "pipe.net.xml", "--av-route", "W2C,C2E",
+                      "--human-route", "S2C,C2N"], "it is a named pipe", fifos),
+    ("replay-fifo", [*REPLAY, "file=pipe.csv"], "pipe.csv: cannot be read (it is a named pipe",
+     fifos),
+    ("play-input-fifo", ["play", "--study", "st", "--participant", "0", "--input", "pipe.csv"],
+     "input file pipe.csv: cannot be read (it is a named pipe", fifos),
+    ("play-driver-nan", ["play", "--study", "st", "--participant", "0", "--driver-param",
+                         "top_speed=nan"], "'top_speed' must be a finite number", None),
+    # -- sweep and compare
+    ("sweep-inf", ["sweep", "sweep_inf.toml", "--out", "sw"],
+     "from, to and step must be finite numbers (got from=0, to=inf", None),
+    ("sweep-nan", ["sweep", "sweep_nan.toml", "--out", "sw"],
+     "from, to and step must be finite numbers", None),
+    ("sweep-tiny-step", ["sweep", "sweep_tiny.toml", "--out", "sw"],
+     "has inf values (more than 10000)", None),
+    ("compare-out-file", ["compare", "done", "--out", "a_file"],
+     "a_file: exists and is not a folder", real_run),
+    ("compare-out-foreign", ["compare", "done", "--out", "cmp"],
+     "cmp: folder exists and was not made by moodcross compare", compare_folder),
+    # -- Ray
+    ("ray-address-nothing", [*RUN, *S, *OUT, "--backend", "ray", "--ray-address",
+                             "127.0.0.1:1"], "--ray-address 127.0.0.1:1: no Ray cluster", None),
     # -- report
     ("report-missing", ["report", "gone"], "gone: no such run directory", None),
     ("report-no-tables", ["report", "empty"], "config.toml: file not found", None),
@@ -309,7 +406,8 @@ def snapshot(root: Path) -> dict[str, str]:
     out = {}
     for path in sorted(root.rglob("*")):
         rel = str(path.relative_to(root))
-        out[rel] = "dir" if path.is_dir() else hashlib.sha256(path.read_bytes()).hexdigest()
+        out[rel] = "dir" if path.is_dir() else "fifo" if path.is_fifo() else \
+            hashlib.sha256(path.read_bytes()).hexdigest()
     return out
 
 

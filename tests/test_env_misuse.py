@@ -95,3 +95,27 @@ def test_use_after_close(simulation) -> None:
 def test_bad_constructor_arguments(kwargs, message) -> None:
     with pytest.raises(NetworkError, match=message):
         CrossingEnv(**kwargs)
+
+
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"music_aware": "no"}, "music_aware must be True or False (got 'no' of type str)"),
+    ({"music_aware": 1}, "music_aware must be True or False (got 1 of type int)"),
+    ({"driver_seed": 1.5}, "driver_seed must be None or an integer >= 0 (got 1.5"),
+    ({"driver_seed": True}, "driver_seed must be None or an integer >= 0 (got True"),
+    ({"driver_seed": -1}, "driver_seed must be >= 0"),
+    ({"driver": 3}, "driver must be a string (got 3 of type int)"),
+    ({"driver_params": [("x", 1)]}, "driver_params must be None or a mapping"),
+    ({"network": 3}, "network must be None, a NetworkSpec"),
+    ({"reward_mode": None}, "reward_mode must be a string"),
+    ({"driver": "mod"}, "unknown driver 'mod'"),
+    ({"driver": "replay", "driver_params": {"file": "gone.csv"}}, "gone.csv: not found"),
+])
+def test_bad_arguments_are_value_errors_naming_the_argument(kwargs, message) -> None:
+    """Gymnasium users catch ValueError: every argument error is one, never coerced."""
+    with pytest.raises(ValueError, match=message.replace("(", r"\(").replace(")", r"\)")):
+        CrossingEnv(**kwargs)
+
+
+def test_an_unknown_mood_in_reset_options_is_a_value_error(env) -> None:
+    with pytest.raises(ValueError, match="unknown mood 'angry'"):
+        env.reset(seed=0, options={"mood": "angry"})

@@ -89,3 +89,28 @@ def test_rgb_array_frame_of_the_pettingzoo_env() -> None:
     later = env.render()
     assert first.shape == later.shape == (480, 736, 3) and not np.array_equal(first, later)
     env.close()
+
+
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"reverse_speed": -2.0}, r"reverse_speed must be in \(0, "),
+    ({"reverse_speed": 0}, r"reverse_speed must be in \(0, "),
+    ({"forward_speed": float("nan")}, r"forward_speed must be in \(0, "),
+    ({"forward_speed": "fast"}, "forward_speed must be a number of m/s"),
+    ({"music_aware": "no"}, "music_aware must be True or False"),
+    ({"reward_mode": "sparse"}, "reward_mode must be one of"),
+])
+def test_bad_arguments_are_value_errors(kwargs, message) -> None:
+    with pytest.raises(ValueError, match=message):
+        CrossingParallelEnv(**kwargs)
+
+
+@pytest.mark.parametrize("actions", [None, 0, [0, 0], "FAST"])
+def test_step_without_a_dict_of_actions_is_one_clear_error(actions) -> None:
+    env = CrossingParallelEnv()
+    try:
+        env.reset(seed=0)
+        with pytest.raises(ValueError, match="actions must be a dict of each agent's action"):
+            env.step(actions)
+        env.step({"av": 0, "human": 0})  # the env is still usable
+    finally:
+        env.close()

@@ -131,6 +131,10 @@ def test_a_second_signal_exits_at_once(reference, tmp_path: Path) -> None:
     assert proc.returncode == 130
     time.sleep(0.2)
     assert not alive(workers)
+    # stopped at once, but never left at `running`: the resume command is recorded
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["status"] == "interrupted", manifest["status"]
+    assert manifest["resume"] == f"moodcross run --out {out} --resume"
 
 
 def test_workers_die_with_a_killed_parent(reference, tmp_path: Path) -> None:

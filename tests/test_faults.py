@@ -1,0 +1,245 @@
+"""Faults a careless user or an attacker causes around a run: a full disk, a Ctrl-C in the
+first moments, paths SUMO could misread (a comma, a leading `~`), and `compare --out` into a
+folder holding other files. Real runs on real SUMO; the CLI runs in-process unless a signal
+needs a process of its own."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from moodcross import rundir
+from moodcross.analysis.compare import write_comparison
+from moodcross.analysis.load import ReportError
+from moodcross.analysis.synth import write_synthetic_run
+from moodcross.cli import main
+from moodcross.config import parse_config
+from moodcross.runner import input_files
+from sumo_net.netbuild import NETWORKS_DIR
+
+SMALL = "participants = 2\nblocks = 4\ntrials_per_block = 1\nexplore_blocks = 2\nseed = 5\n"
+RUN = ["run", "--quiet", "--no-report", "--workers", "1"]
+
+
+def snapshot(root: Path) -> dict[str, bytes | None]:
+    return {str(p.relative_to(root)): None if p.is_dir() else p.read_bytes()
+            for p in sorted(root.rglob("*"))}
+
+
+def one_line(err: str) -> str:
+    assert "Traceback" not in err, err
+    assert len(err.strip().splitlines()) == 1, err
+    return err
+
+
+# -- a full disk -----------------------------------------------------------------------------
+
+def _resumable(root: Path) -> Path:
+    """A run directory as an interrupted `moodcross run` leaves it: marker, config, manifest
+    with the input hashes, no trials yet."""
+    config = parse_config(SMALL, source="small.toml", base_dir=root)
+    out = rundir.prepare(root / "run", config, resume=False, force=False)
+    rundir.write_manifest(out, status="interrupted",
+                          inputs=rundir.hash_inputs(input_files(config)))
+    rundir.unlock(out)
+    return out
+
+
+@pytest.mark.skipif(not Path("/dev/full").exists(), reason="needs /dev/full (Linux)")
+@pytest.mark.parametrize("where", ["worker", "main"])
+def test_a_full_disk_is_one_line_and_the_manifest_says_failed(tmp_path: Path, capsys,
+                                                              where: str) -> None:
+    """/dev/full answers every write with ENOSPC: a checkpoint (written by a worker) or the
+    final table (written by the main process) is linked to it."""
+    out = _resumable(tmp_path)
+    if where == "worker":
+        (out / "checkpoints").mkdir()
+        for p in (0, 1):
+            (out / "checkpoints" / f"p{p:03d}.pt.tmp").symlink_to("/dev/full")
+    else:
+        (out / "trials.csv.tmp").symlink_to("/dev/full")
+    capsys.readouterr()
+    assert main([*RUN, "--out", str(out), "--resume"]) == 2
+    err = one_line(capsys.readouterr().err)
+    assert "No space left on device" in err and ".tmp" in err, err
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["status"] == "failed" and "No space left on device" in manifest["error"]
+    # every trial that was run is kept for the resume
+    for p in (0, 1):
+        assert (out / "parts" / f"p{p:03d}.trials.csv").read_text().count("\n") == 4
+
+
+# -- Ctrl-C in the first moments ---------------------------------------------------------------
+
+def _ctrl_c(proc: subprocess.Popen, out: Path) -> None:
+    """The run stopped by the Ctrl-C: exit 130, one line, no traceback, and a manifest, if
+    there is one, never left at `running`."""
+    err = proc.stderr.read() if proc.stderr else ""
+    manifest = out / "manifest.json"
+    status = json.loads(manifest.read_text())["status"] if manifest.exists() else None
+    if proc.returncode in (0, -signal.SIGINT) and status == "finished":
+        assert "Traceback" not in err, err  # it ended before (or as) the signal came
+        return
+    assert proc.returncode == 130, err
+    assert "interrupted" in one_line(err)
+    assert status in (None, "interrupted"), status
+
+
+@pytest.mark.parametrize("delay", [0.0, 0.1, 0.3, 1.0])
+def test_ctrl_c_in_the_first_moments_is_one_line(tmp_path: Path, delay: float) -> None:
+    """SIGINT to the whole process group (as a terminal's Ctrl-C), from another process,
+    `delay` s after main() starts: during the imports and the checks. A delay is when the
+    signal is sent, not a bound on anything; the timer starts inside main() (the
+    interpreter's own start-up is not moodcross's to handle)."""
+    (tmp_path / "small.toml").write_text(SMALL)
+    out = tmp_path / "run"
+    code = ("import os, subprocess, sys\n"
+            "import moodcross.cli as cli\n"
+            "inner = cli._main\n"
+            "def timed(argv):\n"
+            "    subprocess.Popen(['sh', '-c', "
+            f"'sleep {delay}; kill -INT -' + str(os.getpgid(0))])\n"
+            "    return inner(argv)\n"
+            "cli._main = timed\n"
+            f"sys.exit(cli.main(['run', '--config', 'small.toml', '--out', {str(out)!r}, "
+            "'--no-report', '--quiet', '--workers', '2']))\n")
+    proc = subprocess.Popen([sys.executable, "-c", code], cwd=tmp_path, text=True,
+                            stderr=subprocess.PIPE, start_new_session=True)
+    proc.wait(timeout=300)  # a hang guard only
+    _ctrl_c(proc, out)
+
+
+@pytest.mark.parametrize("moment", ["folder", "manifest", "parts"])
+def test_ctrl_c_as_the_run_directory_is_made_is_one_line(tmp_path: Path, moment: str) -> None:
+    (tmp_path / "small.toml").write_text(SMALL)
+    out = tmp_path / "run"
+    seen = {"folder": lambda: out.exists(), "manifest": lambda: (out / "manifest.json").exists(),
+            "parts": lambda: any((out / "parts").glob("*"))}[moment]
+    proc = subprocess.Popen([sys.executable, "-m", "moodcross.cli", "run", "--config",
+                             "small.toml", "--out", str(out), "--no-report", "--quiet",
+                             "--workers", "2"], cwd=tmp_path, text=True,
+                            stderr=subprocess.PIPE, start_new_session=True)
+    while not seen() and proc.poll() is None:
+        time.sleep(0.001)
+    try:
+        os.killpg(proc.pid, signal.SIGINT)
+    except ProcessLookupError:  # it ended first
+        pass
+    proc.wait(timeout=300)  # a hang guard only
+    _ctrl_c(proc, out)
+
+
+# -- paths SUMO could misread ----------------------------------------------------------------
+
+def _tables(out: Path) -> tuple[bytes, bytes]:
+    return (out / "trials.csv").read_bytes(), (out / "decisions.csv").read_bytes()
+
+
+def test_a_run_whose_out_and_network_paths_hold_a_comma_and_a_space(tmp_path: Path,
+                                                                    monkeypatch) -> None:
+    shipped = NETWORKS_DIR / "crossing"
+    odd = tmp_path / "nets, v1" / "my crossing"
+    odd.mkdir(parents=True)
+    for f in ("crossing.toml", "crossing.net.xml"):
+        shutil.copy(shipped / f, odd / f)
+    (tmp_path / "small.toml").write_text(SMALL)
+    monkeypatch.chdir(tmp_path)
+    assert main([*RUN, "--config", "small.toml", "--out", "plain",
+                 "--net", str(shipped / "crossing.toml")]) == 0
+    assert main([*RUN, "--config", "small.toml", "--out", "r,1 x",
+                 "--net", str(odd / "crossing.toml")]) == 0
+    assert _tables(tmp_path / "r,1 x") == _tables(tmp_path / "plain")
+    manifest = json.loads((tmp_path / "r,1 x" / "manifest.json").read_text())
+    assert manifest["status"] == "finished"
+    assert manifest["inputs"]["network.net"]["path"] == str(odd / "crossing.net.xml")
+
+
+def test_out_tilde_is_a_folder_here_and_sumo_never_reads_the_home_folder(
+        tmp_path: Path, monkeypatch) -> None:
+    home = tmp_path / "home"
+    home.mkdir()
+    work = tmp_path / "work"
+    work.mkdir()
+    (work / "small.toml").write_text(SMALL)
+    monkeypatch.chdir(work)
+    monkeypatch.setenv("HOME", str(home))
+    assert main([*RUN, "--config", "small.toml", "--out", "~"]) == 0
+    assert (work / "~" / "trials.csv").read_text().count("\n") == 1 + 2 * 4
+    assert not list(home.iterdir())
+
+
+# -- compare --out -----------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def two_runs(tmp_path_factory: pytest.TempPathFactory) -> list[Path]:
+    root = tmp_path_factory.mktemp("synth")
+    return [write_synthetic_run(root / f"s{seed}", 6, seed=seed, blocks=4, trials_per_block=4)
+            for seed in (1, 2)]
+
+
+def test_compare_out_never_deletes_a_file_it_did_not_write(two_runs: list[Path],
+                                                            tmp_path: Path, capsys) -> None:
+    out = tmp_path / "cmp"
+    write_comparison(two_runs, out)
+    ours = {p.name for p in out.iterdir()}
+    assert ours == {".moodcross-comparison", "comparison.csv", "comparison.md",
+                    "gain_by_seed.png"}
+    (out / "gain_by_my_model.png").write_bytes(b"\x89PNG mine")  # the user's, beside ours
+    (out / "notes.md").write_text("mine")
+    # the same comparison again: its own files replaced, the user's kept
+    assert main(["compare", *map(str, two_runs), "--out", str(out)]) == 0
+    assert (out / "gain_by_my_model.png").read_bytes() == b"\x89PNG mine"
+    assert (out / "notes.md").read_text() == "mine"
+    # another axis (participants): the figure of the axis no longer compared goes, as an
+    # unchanged file compare wrote; the user's stay
+    other = write_synthetic_run(tmp_path / "s9", 7, seed=1, blocks=4, trials_per_block=4)
+    assert main(["compare", str(two_runs[0]), str(other), "--out", str(out)]) == 0
+    names = {p.name for p in out.iterdir()}
+    assert "gain_by_seed.png" not in names and "gain_by_participants.png" in names
+    assert {"gain_by_my_model.png", "notes.md"} <= names
+    # a file of ours the user changed is theirs now: refused, named, nothing changed
+    (out / "comparison.md").write_text("my edits")
+    before = snapshot(tmp_path)
+    capsys.readouterr()
+    assert main(["compare", *map(str, two_runs), "--out", str(out)]) == 2
+    err = one_line(capsys.readouterr().err)
+    assert "comparison.md: exists and was not written by moodcross compare" in err
+    assert snapshot(tmp_path) == before
+
+
+def test_compare_refuses_a_folder_it_did_not_make(two_runs: list[Path], tmp_path: Path) -> None:
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "gain_by_my_model.png").write_bytes(b"mine")
+    with pytest.raises(ReportError, match="not made by moodcross compare"):
+        write_comparison(two_runs, out)
+    assert [p.name for p in out.iterdir()] == ["gain_by_my_model.png"]
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    write_comparison(two_runs, empty)  # an empty folder is fine, as for `run --out`
+    assert (empty / "comparison.md").is_file()
+
+
+def test_an_axis_key_with_separators_stays_in_the_figure_file_name(two_runs: list[Path],
+                                                                     tmp_path: Path) -> None:
+    runs = []
+    for k, run in enumerate(two_runs):
+        copy = tmp_path / run.name
+        shutil.copytree(run, copy)
+        with (copy / "config.toml").open("a") as fh:
+            fh.write(f'\n[driver.params]\n"x/../../ESCAPE" = {k}\n')
+        runs.append(copy)
+    out = tmp_path / "deep" / "cmp"
+    write_comparison(runs, out)
+    figures = sorted(p.name for p in out.glob("gain_by_*.png"))
+    assert figures == ["gain_by_driver_params_x_ESCAPE.png", "gain_by_seed.png"], figures
+    assert not list(tmp_path.rglob("ESCAPE*")) or all(
+        p.parent == out for p in tmp_path.rglob("*ESCAPE*"))
