@@ -88,10 +88,10 @@ def read_recording(path: Path) -> Recording:
     header_line, header = rows[0]
     names = [h.strip().lower() for h in header]
     if "time" not in names or not ({"position", "speed"} & set(names)):
-        missing = "time" if "time" not in names else "position or speed"
+        missing = "'time'" if "time" not in names else "'position' or 'speed'"
         # the file's own text is not echoed: it may be any file, given by mistake
         raise DriverError(
-            f"{path}:{header_line}: not a replay file: its header has no column {missing!r} "
+            f"{path}:{header_line}: not a replay file: its header has no column {missing} "
             f"(expected a header 'time,position' or 'time,speed')"
         )
     column = "position" if "position" in names else "speed"

@@ -199,3 +199,22 @@ def test_every_setting_is_documented() -> None:
     keys += [f.name for f in dataclasses.fields(RunSettings)]
     missing = [k for k in keys if not re.search(rf"`{re.escape(k)}`", text)]
     assert missing == []
+
+
+@pytest.mark.parametrize(("make", "message"), [
+    (lambda: StudyConfig(seed=1.5), "'seed' must be an integer (got 1.5)"),
+    (lambda: StudyConfig(seed=True), "'seed' must be an integer (got True)"),
+    (lambda: StudyConfig(participants="22"), "'participants' must be an integer (got '22')"),
+    (lambda: StudyConfig(train_during_exploitation="no"),
+     "'train_during_exploitation' must be a boolean (got 'no')"),
+    (lambda: AgentSettings(shared_init=0), "'agent.shared_init' must be a boolean (got 0)"),
+    (lambda: AgentSettings(gamma="0.9"), "'agent.gamma' must be a number (got '0.9')"),
+    (lambda: AgentSettings(hidden=32.0), "'agent.hidden' must be an integer (got 32.0)"),
+    (lambda: RunSettings(quiet="no"), "'quiet' must be a boolean (got 'no')"),
+    (lambda: RunSettings(workers=1.5), "'workers' must be an integer (got 1.5)"),
+])
+def test_python_arguments_of_the_wrong_type_are_refused(make, message) -> None:
+    """Built in Python as well as from TOML: a string is never taken by its truthiness and a
+    float never truncated to an int."""
+    with pytest.raises(ConfigError, match=re.escape(message)):
+        make()

@@ -95,7 +95,7 @@ def test_after_the_data_it_brakes_if_the_last_speed_was_zero(tmp_path):
         ("time,position\n0,0\n0.1,abc\n", ":3:", "column 'position' is not a number ('abc')"),
         ("time,position\n0,0\n0.1\n", ":3:", "missing value in column 'position'"),
         ("t,position\n0,0\n0.1,1\n", ":1:", "has no column 'time'"),
-        ("time,pos\n0,0\n0.1,1\n", ":1:", "missing column 'position or speed'"),
+        ("time,pos\n0,0\n0.1,1\n", ":1:", "has no column 'position' or 'speed'"),
         ("time,speed\n0,0\n0.1,1\n0.1,2\n", ":4:", "time 0.1 s is not after the previous row's"),
         ("time,speed\n0,0\n", "", "needs at least 2 data rows (got 1)"),
         ("", "", "empty"),

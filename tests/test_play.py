@@ -7,6 +7,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -204,6 +205,15 @@ def test_esc_pauses_and_quitting_keeps_trials_then_resume_finishes(files, capsys
     assert 1 <= len(kept) < 4
     assert play(files, study, 2) == 2  # an interrupted session is not restarted silently
     assert "interrupted session" in capsys.readouterr().err
+    # a replaced (garbage) agent state: the resume names the file in one line
+    tampered = files["root"] / "tampered"
+    shutil.copytree(study, tampered)
+    agents = sorted((tampered / "parts").glob("p002.agent-*.pt"))
+    assert agents
+    agents[-1].write_bytes(b"\x00 not a checkpoint")
+    assert play(files, tampered, 2, "--resume") == 2
+    err = capsys.readouterr().err
+    assert f"{agents[-1]}: not a readable checkpoint" in err and "Traceback" not in err, err
     assert play(files, study, 2, "--resume") == 0
     resumed = trials_part.read_text().splitlines()
     assert resumed[:len(kept)] == kept and len(resumed) == 4
