@@ -4,10 +4,12 @@ mistake (each package's one error class) becomes one line on stderr and exit sta
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import errno
 import os
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 from typing import NoReturn
 
 # Each package's one error class, looked up only if that package was imported: an error
@@ -30,6 +32,17 @@ def _is_user_error(exc: BaseException) -> bool:
     return isinstance(exc, tuple(classes))
 
 
+def looks_like_file(net: str) -> bool:
+    """A `--net` value naming a file (a spec .toml or a .net.xml), not a shipped name."""
+    return net.endswith((".toml", ".xml")) or os.sep in net or "/" in net
+
+
+def _network_error(message: str) -> Exception:
+    from sumo_net.errors import NetworkError  # on use: the module loads sumo_net
+
+    return NetworkError(message)
+
+
 def _edges(text: str) -> list[str]:
     return [e.strip() for e in text.split(",") if e.strip()]
 
@@ -44,13 +57,70 @@ def study_flags(parser: argparse.ArgumentParser,
     parser.add_argument("--av-route", type=_edges, help="AV edges (with a bare .net.xml)")
     parser.add_argument("--human-route", type=_edges,
                         help="human edges (with a bare .net.xml)")
+    parser.add_argument("--junction", help="pick both routes to cross at this junction ID "
+                        "(instead of --av-route/--human-route; check-net NET lists them)")
+
+
+def network_overrides(args: argparse.Namespace) -> dict[str, object]:
+    """`apply_overrides` keywords for the route flags: routes and a junction exclude each
+    other, so a flag of one kind clears the other kind set in a config file. A `--net` file
+    that does not exist is reported as missing first, before anything about its routes."""
+    if args.net is not None and looks_like_file(args.net) and not os.path.exists(args.net):
+        raise _network_error(f"{args.net}: file not found")
+    if args.junction is not None and (args.av_route or args.human_route):
+        raise _network_error("give --junction or --av-route/--human-route, not both")
+    av = tuple(args.av_route) if args.av_route else None
+    human = tuple(args.human_route) if args.human_route else None
+    junction = args.junction
+    if junction is not None and av is None and human is None:
+        av = human = ()
+    elif junction is None and (av is not None or human is not None):
+        junction = ""
+    return {"network_av_route": av, "network_human_route": human,
+            "network_junction": junction}
 
 
 def cmd_check_net(args: argparse.Namespace) -> int:
-    from sumo_net.spec import load_network
+    from sumo_net.spec import junctions, load_network
 
-    spec = load_network(args.spec, av_route=args.av_route, human_route=args.human_route)
+    source = args.spec
+    bare = source is not None and Path(source).name.endswith(".net.xml")
+    if bare and not Path(source).exists():
+        raise _network_error(f"{source}: file not found")
+    if args.junction is None and not args.av_route and not args.human_route and (
+            bare or (source is not None and _spec_without_routes(Path(source)))):
+        return _list_junctions(source, junctions(source))
+    spec = load_network(source, av_route=args.av_route, human_route=args.human_route,
+                        junction=args.junction)
     print(spec.describe())
+    return 0
+
+
+def _spec_without_routes(path: Path) -> bool:
+    """A spec .toml that names a net but neither car's route: check-net lists junctions."""
+    import tomllib
+
+    if path.suffix != ".toml" or not path.is_file():
+        return False
+    try:
+        raw = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return False  # load_network says what is wrong with it
+    return "net" in raw and not any(isinstance(raw.get(car), dict) and "route" in raw[car]
+                                    for car in ("av", "human"))
+
+
+def _list_junctions(source: str, found: list) -> int:  # type: ignore[type-arg]
+    if not found:
+        raise _network_error(f"{source}: no junction has two car movements on crossing "
+                           "approaches that make a usable crossing; give --av-route and "
+                           "--human-route (docs/networks.md)")
+    print(f"{source}: {len(found)} junction(s) with a crossing pair (moodcross check-net "
+          f"{source} --junction J shows one; run --net {source} --junction J uses it)")
+    width = max(len(j) for j, _ in found)
+    for junction, spec in found:
+        print(f"  {junction:<{width}}  {spec.junction_type:<16} AV {','.join(spec.av.route)}"
+              f"  human {','.join(spec.human.route)}")
     return 0
 
 
@@ -119,8 +189,88 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
     from moodcross.analysis.compare import write_comparison
 
-    out = write_comparison([Path(d) for d in args.run_dirs], Path(args.out))
+    out = write_comparison([Path(d) for d in args.run_dirs], Path(args.out), echo=print)
     print(f"comparison written to {out / 'comparison.md'}")
+    return 0
+
+
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from tqdm import tqdm
+
+    from moodcross.calibrate import calibrate, report_lines, write_outputs
+    from moodcross.targets import load_targets
+
+    if (args.targets is None) == (args.from_study is None):
+        raise _network_error("give a targets file or --from STUDY_DIR (one of the two)")
+    if args.from_study is not None:
+        return _calibrate_from(args)
+    targets = load_targets(args.targets)
+    if args.seed is not None:
+        targets = dataclasses.replace(targets, seed=args.seed)
+    if args.evaluations is not None:
+        targets = dataclasses.replace(targets, evaluations=args.evaluations)
+    from moodcross.errors import MoodcrossError
+
+    out = Path(args.out)
+    if out.exists() and (not out.is_dir() or any(out.iterdir())):
+        raise MoodcrossError(f"{out}: exists and is not empty; give a new --out")
+    bar = tqdm(total=targets.evaluations, desc="calibrate", unit="eval", disable=args.quiet,
+               leave=False)
+
+    def progress(count: int, best: float) -> None:
+        bar.n = min(count, targets.evaluations)
+        bar.set_postfix(best=f"{best:.3g}", refresh=False)
+        bar.refresh()
+
+    result = calibrate(targets, progress=progress)
+    bar.close()
+    write_outputs(out, targets, result)
+    print("\n".join(report_lines(targets, result.achieved)))
+    for key, value in result.values.items():
+        print(f"  {key} = {value:.3f}")
+    print(f"{result.evaluations} evaluations; wrote {out}/network.toml, driver.toml, study.toml "
+          f"and calibration.json (run it: moodcross run --config {out}/study.toml)")
+    return 0
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    from moodcross.export import export_fcd
+
+    written = export_fcd(Path(args.run_dir), Path(args.fcd), args.participant, args.trial)
+    print(f"{len(written)} trial(s) written to {args.fcd} as SUMO FCD XML (each re-simulated "
+          "and checked against trials.csv and decisions.csv)")
+    return 0
+
+
+def _calibrate_from(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from tqdm import tqdm
+
+    from moodcross.errors import MoodcrossError
+    from moodcross.fit_recorded import fit_lines, fit_recording, load_recording, write_fit
+
+    out = Path(args.out)
+    if out.exists() and (not out.is_dir() or any(out.iterdir())):
+        raise MoodcrossError(f"{out}: exists and is not empty; give a new --out")
+    recorded = load_recording(Path(args.from_study))
+    budget = args.evaluations or 60
+    bar = tqdm(total=budget, desc="fit", unit="eval", disable=args.quiet, leave=False)
+
+    def progress(count: int, best: float) -> None:
+        bar.n = min(count, budget)
+        bar.set_postfix(best=f"{best:.3g}", refresh=False)
+        bar.refresh()
+
+    fit = fit_recording(recorded, evaluations=budget, seed=args.seed or 0, progress=progress)
+    bar.close()
+    write_fit(out, Path(args.from_study), recorded, fit, "mood")
+    print("\n".join(fit_lines(fit)))
+    for key, value in fit.values.items():
+        print(f"  {key} = {value:.3f}")
+    print(f"{fit.evaluations} evaluations; wrote {out}/driver.toml, study.toml and fit.json")
     return 0
 
 
@@ -136,6 +286,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--driver", help="human-driver plugin (see `moodcross drivers`)")
     run.add_argument("--driver-param", action="append", default=[], metavar="KEY=VALUE",
                      help="a driver parameter; repeatable")
+    run.add_argument("--driver-params", metavar="FILE",
+                     help="driver parameters from a TOML file ([driver.params], as written by "
+                     "`moodcross calibrate`); --driver-param overrides them")
     run.add_argument("--workers", type=int, help="worker processes (default: number of cores)")
     run.add_argument("--out", help="run directory (default: runs/<net>-<driver>-seed<N>)")
     run.add_argument("--resume", action="store_true", help="continue an interrupted run")
@@ -165,12 +318,33 @@ def build_parser() -> argparse.ArgumentParser:
                          help="output directory (default: ./comparison)")
     compare.set_defaults(func=cmd_compare)
 
+    cal = sub.add_parser("calibrate", help="fit a world and a driver to declared targets")
+    cal.add_argument("targets", nargs="?", default=None,
+                     help="targets file (TOML), e.g. moodcross/paper_targets.toml")
+    cal.add_argument("--from", dest="from_study", metavar="STUDY_DIR",
+                     help="fit the mood driver (music effect included) to recorded trials")
+    cal.add_argument("--out", required=True, help="new directory for the calibrated files")
+    cal.add_argument("--seed", type=int, help="override the file's seed")
+    cal.add_argument("--evaluations", type=int, help="override the file's evaluation budget")
+    cal.add_argument("--quiet", action="store_true", help="no progress bar")
+    cal.set_defaults(func=cmd_calibrate)
+
     check = sub.add_parser("check-net", help="validate a network and show its crossing")
     check.add_argument("spec", nargs="?", default=None,
                        help="a shipped name, a spec .toml or a .net.xml (default: crossing)")
     check.add_argument("--av-route", type=_edges, help="comma-separated AV edges")
     check.add_argument("--human-route", type=_edges, help="comma-separated human edges")
+    check.add_argument("--junction", help="pick both routes to cross at this junction ID")
     check.set_defaults(func=cmd_check_net)
+
+    export = sub.add_parser("export", help="recorded trials as SUMO FCD XML (fcd-export)")
+    export.add_argument("run_dir", help="a run directory written by `moodcross run`")
+    export.add_argument("--fcd", required=True, metavar="DIR",
+                        help="output folder: one pNNN-tKKK.fcd.xml per trial")
+    export.add_argument("--participant", type=int, metavar="N",
+                        help="only this participant (default: all)")
+    export.add_argument("--trial", type=int, metavar="K", help="only this trial (1-based)")
+    export.set_defaults(func=cmd_export)
 
     drivers = sub.add_parser("drivers", help="list the installed human-driver plugins")
     drivers.set_defaults(func=cmd_drivers)
@@ -181,7 +355,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-_ROUTE_FLAGS = ("--av-route", "--human-route")
+_ROUTE_FLAGS = ("--av-route", "--human-route", "--junction")
 
 
 def _attach_route_values(argv: Sequence[str]) -> list[str]:

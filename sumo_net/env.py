@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import weakref
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
@@ -117,14 +117,23 @@ class CrossingEnv(gym.Env):
     heading, the time, both speeds, the AV's last action and its decision point, the music
     and a crash.
 
+    ## Copies (pickle, deepcopy)
+    A copy is a new env built from the same constructor arguments, with a simulation of its
+    own (in a worker when this process already holds one); it starts unreset, so call
+    `reset` first: it never shares or continues the original's simulation or episode.
+    Step listeners and a render window are not copied.
+
     ## Step listeners
     `add_step_listener(fn)`: `fn(env, snapshot)` is called after every simulation step (a
     `sumo_net.world.Snapshot`); for a worker env, the step's snapshots are delivered in order
     when the worker's decision returns, before `step` does.
 
     ## Arguments
-    - `network`: a `NetworkSpec`, a shipped network name, a spec `.toml` path (default: the
-      shipped crossing).
+    - `network`: a `NetworkSpec`, a shipped network name, a spec `.toml` or a bare `.net.xml`
+      path (default: the shipped crossing); the CLI's `--net`.
+    - `av_route`, `human_route`: lists of edge IDs (`--av-route`, `--human-route`): needed
+      by a bare `.net.xml`, else they replace the spec's routes.
+    - `junction`: a junction ID (`--junction`): both routes picked to cross there instead.
     - `driver`, `driver_params`: the human-driver plugin and its parameters (default `mood`).
     - `music_aware`: observe the music flag (9 values) or not (8).
     - `driver_seed`: fixes the participant's traits (see above).
@@ -148,6 +157,9 @@ class CrossingEnv(gym.Env):
         brake_wait_from: str = "stop",
         reward_mode: str = "episodic",
         simulation: str = "auto",
+        av_route: Sequence[str] | None = None,
+        human_route: Sequence[str] | None = None,
+        junction: str | None = None,
     ) -> None:
         self._closed = True  # until the simulation is open: close() and __del__ are no-ops
         check_network(network)
@@ -157,6 +169,13 @@ class CrossingEnv(gym.Env):
         check_params("driver_params", driver_params)
         music_aware = check_bool("music_aware", music_aware)
         driver_seed = check_seed("driver_seed", driver_seed)
+        # what a copy (pickle, deepcopy) is rebuilt from: it gets a simulation of its own
+        self._init_args: dict[str, Any] = {
+            "network": network, "driver": driver, "driver_params": driver_params,
+            "music_aware": music_aware, "driver_seed": driver_seed, "render_mode": render_mode,
+            "brake_wait_from": brake_wait_from, "reward_mode": reward_mode,
+            "simulation": simulation, "av_route": av_route, "human_route": human_route,
+            "junction": junction}
         check_brake_wait_from(brake_wait_from)
         if reward_mode not in REWARD_MODES:
             raise NetworkError(f"reward_mode must be one of {', '.join(REWARD_MODES)} "
@@ -170,7 +189,7 @@ class CrossingEnv(gym.Env):
 
             require_pygame()
         load_driver(driver)  # an unknown driver fails here, before any simulation starts
-        self.spec_net = spec = network_spec(network)
+        self.spec_net = spec = network_spec(network, av_route, human_route, junction)
         # bad parameters (a missing replay file, a replay at another step) fail here, not at
         # the first reset; the participant itself is drawn later
         probe = make_driver(driver, dict(driver_params or {}), np.random.default_rng(0))
@@ -328,10 +347,33 @@ class CrossingEnv(gym.Env):
     def _observe(self, s: Snapshot) -> np.ndarray:
         return observation(s, self._happy, self._box)
 
+    def __reduce__(self) -> tuple[Any, ...]:
+        # A copy never shares this env's simulation (libsumo's one per process, or a worker
+        # reached through a socket): pickle and deepcopy rebuild the env from its
+        # constructor arguments, with a simulation of its own, to be reset before use.
+        return (rebuild, (type(self), copy_arguments(self._init_args),
+                           getattr(self, "spec", None)))
+
     def __del__(self) -> None:
         # also closes the window; the simulation itself is freed by the finalizer
         if not getattr(self, "_closed", True):
             self.close()
+
+
+def copy_arguments(args: Mapping[str, Any]) -> dict[str, Any]:
+    """Constructor arguments for a copy: "local" would fail in the process that holds the
+    original, so a copy's simulation is placed as "auto" places it."""
+    out = dict(args)
+    if out.get("simulation") == "local":
+        out["simulation"] = "auto"
+    return out
+
+
+def rebuild(cls: type, kwargs: dict[str, Any], env_spec: Any = None) -> Any:
+    env = cls(**kwargs)
+    if env_spec is not None:
+        env.spec = env_spec  # what gym.make set on the original
+    return env
 
 
 def observation(s: Snapshot, happy: float, box: gym.spaces.Box) -> np.ndarray:

@@ -38,6 +38,16 @@ class VehicleSpec:
     length: float = 4.5  # m
     width: float = 1.8  # m
     max_speed: float = 16.0  # m/s
+    # arc of the front bumper at departure (m); None: one car length in, the route's start.
+    # On its route's first lane; calibration moves it so the two cars meet on any network.
+    start: float | None = None
+    # arc at which the car has "reached the end of the screen" (m) and leaves the trial;
+    # None: the end of its route
+    finish: float | None = None
+
+    @property
+    def depart_arc(self) -> float:
+        return self.length if self.start is None else self.start
 
 
 @dataclass(frozen=True, slots=True)
@@ -73,10 +83,18 @@ class NetworkSpec:
         """The AV's decision points as arcs: start, half-way to the intersection point, and
         the intersection point (the stop line, or earlier where a BRAKE from FAST still stops
         before the conflict zone: sumo_net.timing)."""
-        start = self.av.length
+        start = self.av.depart_arc
         inter = timing.intersection_point(self.av_zone, self.av_stopline, self.fast_speed,
                                           self.av.decel, self.step_length)
         return start, (start + inter) / 2.0, inter
+
+    @property
+    def av_finish_arc(self) -> float:
+        return self.av.finish if self.av.finish is not None else self.av_path.length
+
+    @property
+    def human_finish_arc(self) -> float:
+        return self.human.finish if self.human.finish is not None else self.human_path.length
 
     def brake_stop(self, arc: float, speed: float) -> float:
         """Furthest arc the AV's front reaches when it BRAKEs at `arc` going `speed`."""
@@ -134,6 +152,12 @@ class NetworkSpec:
             f"human route  {','.join(self.human.route)}: {self.human_path.length:.1f} m, "
             f"conflict at {self.human_conflict:.1f} m, limit "
             f"{min(self.human_path.speeds):.2f} m/s",
+            *(f"{label:<13}departs at {car.depart_arc - conflict:+.1f} m, done at "
+              f"{end - conflict:+.1f} m (front, to the conflict point): {end - car.depart_arc:.1f}"
+              " m to drive"
+              for label, car, conflict, end in (
+                  ("AV trial", self.av, self.av_conflict, self.av_finish_arc),
+                  ("human trial", self.human, self.human_conflict, self.human_finish_arc))),
             "decisions    (position along the AV route; BRAKE: furthest front position "
             "relative to the conflict point)",
             *points,
@@ -150,7 +174,7 @@ class NetworkSpec:
 
 _TOP_KEYS = {"net", "routes", "step_length", "max_trial_time", "timeout_penalty", "fast_speed",
              "slow_speed",
-             "av", "human"}
+             "av", "human", "calibration"}
 _VEHICLE_KEYS = {f.name for f in fields(VehicleSpec)}
 
 
@@ -159,10 +183,17 @@ def load_network(
     *,
     av_route: Sequence[str] | None = None,
     human_route: Sequence[str] | None = None,
+    junction: str | None = None,
 ) -> NetworkSpec:
     """Load a network: a shipped name (default "crossing"), a spec `.toml`, or a bare
-    `.net.xml` (then both routes must be given; everything else takes the defaults)."""
+    `.net.xml` (then both routes must be given, or `junction`; everything else takes the
+    defaults). `junction` picks both routes so that they cross at that junction
+    (sumo_net.junction), replacing the spec's."""
     source = DEFAULT_NETWORK if source is None else source
+    if junction is not None and (av_route or human_route):
+        raise NetworkError("give a junction or the two routes, not both")
+    if junction is not None and (not isinstance(junction, str) or not junction):
+        raise NetworkError(f"junction must be a junction ID (got {junction!r})")
     path = Path(source)
     if path.suffix == "" and not {"/", os.sep} & set(str(source)):
         # a bare name is a shipped network, whatever the working folder holds
@@ -179,31 +210,100 @@ def load_network(
     if problem:
         raise NetworkError(f"{path}: cannot read: it {problem}")
     if path.name.endswith(".net.xml"):
-        if not av_route or not human_route:
-            raise NetworkError(f"{path}: a bare .net.xml needs --av-route and --human-route")
-        raw: dict[str, Any] = {"net": path.name, "av": {"route": list(av_route)},
-                               "human": {"route": list(human_route)}}
+        if junction is None and (not av_route or not human_route):
+            raise NetworkError(f"{path}: a bare .net.xml needs --av-route and --human-route, "
+                               "or --junction (`moodcross check-net NET` lists the junctions)")
+        raw: dict[str, Any] = {"net": path.name, "av": {"route": list(av_route or ())},
+                               "human": {"route": list(human_route or ())}}
     else:
-        try:
-            raw = tomllib.loads(path.read_text(encoding="utf-8"))
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-            raise NetworkError(f"{path}: invalid TOML: {exc}") from None
-        except RecursionError:
-            raise NetworkError(f"{path}: invalid TOML: nested too deeply") from None
-        except OSError as exc:
-            raise NetworkError(f"{path}: cannot read: {exc.strerror or exc}") from None
+        raw = _read_toml(path)
         if av_route:
             raw.setdefault("av", {})["route"] = list(av_route)
         if human_route:
             raw.setdefault("human", {})["route"] = list(human_route)
+    if junction is not None:
+        from sumo_net.junction import pick_routes
+
+        return pick_routes(_net_of(path, raw), junction, _builder(path, raw))
     return _build(path, raw)
 
 
-def _build(path: Path, raw: Mapping[str, Any]) -> NetworkSpec:
+def network_table(source: str | Path) -> tuple[Path, dict[str, Any]]:
+    """A spec's file and its raw TOML table (a shipped name or a spec .toml), to change and
+    rebuild with `spec_from_table` (calibration does)."""
+    path = Path(source)
+    if path.suffix == "" and not {"/", os.sep} & set(str(source)):
+        path = NETWORKS_DIR / str(source) / f"{source}.toml"
+    if path.name.endswith(".net.xml") or not path.is_file():
+        raise NetworkError(f"{path}: give a shipped network name or a spec .toml "
+                           "(a bare .net.xml has no routes: write a spec for it)")
+    try:
+        return path, tomllib.loads(path.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError, OSError) as exc:
+        raise NetworkError(f"{path}: not a readable spec: {exc}") from None
+
+
+def spec_from_table(path: Path, raw: Mapping[str, Any]) -> NetworkSpec:
+    """Build and check a spec from a raw table; relative files are taken beside `path`."""
+    return _build(path, raw)
+
+
+def junctions(source: str | Path) -> list[tuple[str, NetworkSpec]]:
+    """Every junction of a net (a bare `.net.xml` or a spec's) where `--junction` finds a
+    crossing pair, with the spec it would pick."""
+    from sumo_net.junction import crossing_junctions
+
+    path = Path(source)
+    if not path.exists():
+        raise NetworkError(f"{path}: file not found")
+    raw: dict[str, Any]
+    if path.name.endswith(".net.xml"):
+        raw = {"net": path.name, "av": {"route": []}, "human": {"route": []}}
+    else:
+        raw = _read_toml(path)
+    return crossing_junctions(_net_of(path, raw), _builder(path, raw))
+
+
+def _read_toml(path: Path) -> dict[str, Any]:
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise NetworkError(f"{path}: invalid TOML: {exc}") from None
+    except RecursionError:
+        raise NetworkError(f"{path}: invalid TOML: nested too deeply") from None
+    except OSError as exc:
+        raise NetworkError(f"{path}: cannot read: {exc.strerror or exc}") from None
+
+
+def _net_of(path: Path, raw: Mapping[str, Any]) -> sumolib.net.Net:
+    if "net" not in raw:
+        raise NetworkError(f"{path.name}: missing key 'net' (the .net.xml file)")
+    net_file = (path.parent / str(raw["net"])).resolve()
+    if not net_file.is_file():
+        raise NetworkError(f"{path.name}: file not found: {net_file}")
+    return _read_net(net_file)
+
+
+def _builder(path: Path, raw: Mapping[str, Any]):  # type: ignore[no-untyped-def]
+    """build(av, human): the spec `raw` with these routes (the net read once for all)."""
+    net = _net_of(path, raw)
+
+    def build(av: Sequence[str], human: Sequence[str]) -> NetworkSpec:
+        routes = {**raw, "av": {**dict(raw.get("av") or {}), "route": list(av)},
+                  "human": {**dict(raw.get("human") or {}), "route": list(human)}}
+        return _build(path, routes, net)
+
+    return build
+
+
+def _build(path: Path, raw: Mapping[str, Any],
+           net: sumolib.net.Net | None = None) -> NetworkSpec:
     where = path.name
     _refuse_unknown(where, raw, _TOP_KEYS, "")
     if "net" not in raw:
         raise NetworkError(f"{where}: missing key 'net' (the .net.xml file)")
+    if not isinstance(raw.get("calibration", {}), Mapping):
+        raise NetworkError(f"{where}: 'calibration' must be a table (where the spec came from)")
     net_file = (path.parent / str(raw["net"])).resolve()
     route_file = (path.parent / str(raw["routes"])).resolve() if raw.get("routes") else None
     for f in (net_file, route_file):
@@ -224,16 +324,31 @@ def _build(path: Path, raw: Mapping[str, Any]) -> NetworkSpec:
     human = _vehicle(where, raw, "human")
     if fast > av.max_speed:
         raise NetworkError(f"{where}: 'fast_speed' {fast} exceeds 'av.max_speed' {av.max_speed}")
-    net = _read_net(net_file)
+    net = net if net is not None else _read_net(net_file)
     if not any(e.getFunction() == "internal" for e in net.getEdges(withInternal=True)):
         raise NetworkError(f"{net_file.name}: the net has no internal links (built with "
                            "--no-internal-links?): SUMO could never detect a collision on "
                            "the junction")
     av_path = route_path(where, net, "av", av.route)
     human_path = route_path(where, net, "human", human.route)
+    for which, car, path_ in (("av", av, av_path), ("human", human, human_path)):
+        first = path_.offsets[1] if len(path_.offsets) > 1 else path_.length
+        if car.depart_arc > first:
+            raise NetworkError(f"{where}: '{which}.start' {car.depart_arc:g} m lies past the "
+                               f"route's first lane ({first:.1f} m): a car departs on it")
     geo = conflict_geometry(where, net, av_path, human_path)
+    for which, car, path_, conflict, other in (
+            ("av", av, av_path, geo["av_conflict"], human),
+            ("human", human, human_path, geo["human_conflict"], av)):
+        past = conflict + car.length + other.width / 2.0  # clear of the other's path
+        if car.finish is not None and not past <= car.finish <= path_.length:
+            raise NetworkError(f"{where}: '{which}.finish' must lie between where the car has "
+                               f"cleared the crossing ({past:.1f} m) and its route's end "
+                               f"({path_.length:.1f} m) (got {car.finish:g})")
+    drive = [(car.finish if car.finish is not None else path_.length) - car.depart_arc
+             + car.length for car, path_ in ((av, av_path), (human, human_path))]
     derived = timing.derived_max_trial_time(
-        av_length=av_path.length, human_length=human_path.length, slow=slow, fast=fast,
+        av_length=drive[0], human_length=drive[1], slow=slow, fast=fast,
         av_accel=av.accel, av_decel=av.decel, human_limit=min(min(human_path.speeds),
                                                               human.max_speed),
         human_accel=human.accel)
@@ -290,7 +405,8 @@ def _number(where: str, raw: Mapping[str, Any], key: str, default: float, *, low
 def _vehicle(where: str, raw: Mapping[str, Any], which: str) -> VehicleSpec:
     table = raw.get(which)
     if not isinstance(table, Mapping):
-        raise NetworkError(f"{where}: missing table [{which}] with its 'route'")
+        raise NetworkError(f"{where}: missing table [{which}] with its 'route' (or give a "
+                           "junction: --junction J)")
     _refuse_unknown(where, table, _VEHICLE_KEYS, f"{which}.")
     route = table.get("route")
     if (not isinstance(route, list) or not route
@@ -301,7 +417,10 @@ def _vehicle(where: str, raw: Mapping[str, Any], which: str) -> VehicleSpec:
     values = {k: _number(where, table, k, getattr(default, k), low=0.1, high=100.0,
                          prefix=f"{which}.")
               for k in ("accel", "decel", "length", "width", "max_speed")}
-    return VehicleSpec(route=tuple(route), **values)
+    start, finish = (_number(where, table, key, 0.0, low=values["length"], high=1e5,
+                             prefix=f"{which}.") if key in table else None
+                     for key in ("start", "finish"))
+    return VehicleSpec(route=tuple(route), start=start, finish=finish, **values)
 
 
 def _check_xml(path: Path) -> None:

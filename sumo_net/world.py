@@ -15,7 +15,9 @@ from __future__ import annotations
 
 import math
 import os
+import shutil
 import tempfile
+import weakref
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -61,15 +63,17 @@ class _Car:
     """Bookkeeping for one of our two cars; SUMO is asked only for lane, position and speed."""
 
     __slots__ = ("vid", "vtype", "path", "conflict", "offsets", "limits", "arc", "speed",
-                 "done", "finish_time", "reversing", "mode", "last", "lane")
+                 "done", "finish_time", "reversing", "mode", "last", "lane", "finish")
 
     def __init__(self, vid: str, vtype: VehicleSpec, path, conflict: float) -> None:
         self.vid, self.vtype, self.path, self.conflict = vid, vtype, path, conflict
+        # where the trial ends for this car; before the route's end the car is taken out there
+        self.finish = vtype.finish if vtype.finish is not None else math.inf
         self.offsets = dict(zip(path.lanes, path.offsets, strict=True))
         self.limits = dict(zip(path.lanes, path.speeds, strict=True))
 
     def reset(self) -> None:
-        self.arc = self.vtype.length
+        self.arc = self.vtype.depart_arc
         self.speed = 0.0
         self.done = False
         self.finish_time: float | None = None
@@ -116,7 +120,11 @@ class World:
                 "vectorization_mode='async')")
         self.spec = spec
         self.dt = spec.step_length
-        self._tmp = tempfile.TemporaryDirectory(prefix="moodcross-", dir=_scratch_root())
+        # A forked child inherits this object but not the simulation's ownership: its exit
+        # (atexit, finalizers) must not close the simulation or delete the files the
+        # parent's simulation reloads every trial, as TemporaryDirectory's finalizer would.
+        self._owner = os.getpid()
+        self._tmp = _ScratchDir(self._owner)
         additional = Path(self._tmp.name) / "cars.add.xml"
         additional.write_text(_additional_xml(spec), encoding="utf-8")
         net = _sumo_path(spec.net_file, Path(self._tmp.name) / "net.net.xml")
@@ -161,7 +169,7 @@ class World:
         with _sumo_errors(self.spec):
             # loadState over vehicles still driving leaves every later car stuck at speed 0
             # (SUMO 1.28), so a trial cut short (a crash, a reset mid-trial) reloads instead.
-            if self._pristine is not None and libsumo.vehicle.getIDCount() == 0:
+            if self._pristine is not None and self._drained():
                 libsumo.simulation.loadState(self._pristine)
             else:
                 libsumo.load([*self._args, "--seed", str(int(seed))])
@@ -169,7 +177,7 @@ class World:
                 lane = car.path.lanes[0]
                 libsumo.vehicle.add(car.vid, route, typeID=f"{car.vid}_type", depart="0",
                                     departLane=lane.rsplit("_", 1)[1],
-                                    departPos=repr(car.vtype.length), departSpeed="0")
+                                    departPos=repr(car.vtype.depart_arc), departSpeed="0")
                 libsumo.vehicle.setSpeedMode(car.vid, _FREE_MODE)
                 libsumo.vehicle.setLaneChangeMode(car.vid, 0)
             if self.spec.tls:
@@ -220,6 +228,12 @@ class World:
                 car.arc, car.speed, car.reversing = car.path.length, 0.0, False
             else:
                 car.read()
+                if car.arc >= car.finish:  # "reached the end of the screen"
+                    # Out of the trial, but left to drive off in SUMO: a vehicle removed
+                    # mid-run leaves the next trial's cars stuck after loadState (SUMO 1.28).
+                    libsumo.vehicle.setSpeed(car.vid, car.vtype.max_speed)
+                    car.done, car.finish_time = True, self._time
+                    car.arc, car.speed, car.reversing = car.finish, 0.0, False
         if not self._crashed:
             self._crashed = self._detect_crash()
         event = None
@@ -231,6 +245,8 @@ class World:
 
     def close(self) -> None:
         global _open_world
+        if os.getpid() != self._owner:
+            return  # a forked child's copy: the parent's simulation is not ours to close
         if _open_world is self:
             libsumo.close()
             _open_world = None
@@ -258,6 +274,9 @@ class World:
     # -- internals ---------------------------------------------------------------------------
 
     def _check_open(self) -> None:
+        if os.getpid() != self._owner:
+            raise NetworkError(f"this simulation belongs to process {self._owner}; a forked "
+                               "child cannot use its parent's env: make a new env in the child")
         if _open_world is not self:
             raise NetworkError("this world is closed")
 
@@ -297,6 +316,17 @@ class World:
         # A person shifts into reverse only once stopped: until then REVERSE brakes.
         car.set_speed(cmd.speed if kind is CommandKind.FORWARD else 0.0)
 
+    def _drained(self) -> bool:
+        """No vehicle left in SUMO: after a trial whose cars both finished, those that ended
+        before their route's end (a spec's `finish`) drive off first (~1 ms)."""
+        count = libsumo.vehicle.getIDCount
+        if count() and self.av.done and self.human.done and not self._crashed:
+            for _ in range(100_000):
+                libsumo.simulationStep()
+                if not count():
+                    break
+        return count() == 0
+
     def _detect_crash(self) -> bool:
         """A crash of the AV-human pair: SUMO's junction collision, or a footprint overlap
         SUMO missed (it can miss corner clips at low speed; shared/SUMO_NOTES.md)."""
@@ -312,6 +342,23 @@ class World:
                 and -av.vtype.width - margin < hu_d < self._clear[1] + margin):
             return False
         return footprints_overlap(footprint(AV, av.vtype), footprint(HUMAN, hu.vtype))
+
+
+class _ScratchDir:
+    """A temporary folder that only the process that made it removes (at cleanup() or at
+    its exit), never a forked child."""
+
+    def __init__(self, owner: int) -> None:
+        self.name = tempfile.mkdtemp(prefix="moodcross-", dir=_scratch_root())
+        self._finalizer = weakref.finalize(self, _remove_dir, self.name, owner)
+
+    def cleanup(self) -> None:
+        self._finalizer()
+
+
+def _remove_dir(path: str, owner: int) -> None:
+    if os.getpid() == owner:
+        shutil.rmtree(path, ignore_errors=True)
 
 
 def _scratch_root() -> str:
