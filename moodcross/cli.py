@@ -104,7 +104,7 @@ def _spec_without_routes(path: Path) -> bool:
         return False
     try:
         raw = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, RecursionError):
         return False  # load_network says what is wrong with it
     return "net" in raw and not any(isinstance(raw.get(car), dict) and "route" in raw[car]
                                     for car in ("av", "human"))

@@ -90,12 +90,19 @@ class Targets:
 def load_targets(path: Path | str) -> Targets:
     path = Path(path)
     where = path.name
+    from drivers.files import file_problem
+
+    problem = file_problem(path)
+    if problem:
+        raise TargetsError(f"{path}: not a readable targets file: it {problem}")
     try:
         raw = tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise TargetsError(f"{path}: no such targets file") from None
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
         raise TargetsError(f"{path}: not a readable targets file: {exc}") from None
+    except RecursionError:
+        raise TargetsError(f"{path}: not a readable targets file: nested too deeply") from None
     known = {"network", "driver", "seed", "evaluations", "sample", "targets", "free", "fixed"}
     for key in raw:
         if key not in known:

@@ -237,10 +237,13 @@ def network_table(source: str | Path) -> tuple[Path, dict[str, Any]]:
     if path.name.endswith(".net.xml") or not path.is_file():
         raise NetworkError(f"{path}: give a shipped network name or a spec .toml "
                            "(a bare .net.xml has no routes: write a spec for it)")
+    _refuse_special(path, TEXT_LIMIT)
     try:
         return path, tomllib.loads(path.read_text(encoding="utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError, OSError) as exc:
         raise NetworkError(f"{path}: not a readable spec: {exc}") from None
+    except RecursionError:
+        raise NetworkError(f"{path}: not a readable spec: nested too deeply") from None
 
 
 def spec_from_table(path: Path, raw: Mapping[str, Any]) -> NetworkSpec:
@@ -265,6 +268,7 @@ def junctions(source: str | Path) -> list[tuple[str, NetworkSpec]]:
 
 
 def _read_toml(path: Path) -> dict[str, Any]:
+    _refuse_special(path, TEXT_LIMIT)
     try:
         return tomllib.loads(path.read_text(encoding="utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
@@ -279,6 +283,7 @@ def _net_of(path: Path, raw: Mapping[str, Any]) -> sumolib.net.Net:
     if "net" not in raw:
         raise NetworkError(f"{path.name}: missing key 'net' (the .net.xml file)")
     net_file = (path.parent / str(raw["net"])).resolve()
+    _refuse_special(net_file, None)
     if not net_file.is_file():
         raise NetworkError(f"{path.name}: file not found: {net_file}")
     return _read_net(net_file)
@@ -433,7 +438,15 @@ def _check_xml(path: Path) -> None:
         raise NetworkError(f"{path.name}: not a readable route file: {exc}") from None
 
 
+def _refuse_special(path: Path, limit: int | None) -> None:
+    """A pipe would block the read forever and a device never end it: one line instead."""
+    problem = file_problem(path, limit)
+    if problem:
+        raise NetworkError(f"{path}: cannot read: it {problem}")
+
+
 def _read_net(net_file: Path) -> sumolib.net.Net:
+    _refuse_special(net_file, None)
     try:
         return sumolib.net.readNet(str(net_file), withInternal=True)
     except Exception as exc:  # sumolib raises SAX errors, KeyErrors, ... for broken files

@@ -385,6 +385,12 @@ CASES: list[tuple[str, list[str], str, Callable[[Path], None] | None]] = [
                       "--human-route", "S2C,C2N"], "it is a named pipe", fifos),
     ("replay-fifo", [*REPLAY, "file=pipe.csv"], "pipe.csv: cannot be read (it is a named pipe",
      fifos),
+    ("check-net-fifo", ["check-net", "pipe.net.xml"], "pipe.net.xml: cannot read: it is a named "
+     "pipe", fifos),
+    ("driver-params-fifo", [*RUN, "--driver-params", "pipe.toml"],
+     "pipe.toml: not a readable driver-parameter file: it is a named pipe", fifos),
+    ("driver-params-nested", [*RUN, "--driver-params", "nested.toml"],
+     "nested.toml: not a readable driver-parameter file: nested too deeply", None),
     ("play-input-fifo", ["play", "--study", "st", "--participant", "0", "--input", "pipe.csv"],
      "input file pipe.csv: cannot be read (it is a named pipe", fifos),
     ("play-driver-nan", ["play", "--study", "st", "--participant", "0", "--driver-param",
