@@ -104,7 +104,7 @@ def _spec_without_routes(path: Path) -> bool:
         return False
     try:
         raw = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, RecursionError):
         return False  # load_network says what is wrong with it
     return "net" in raw and not any(isinstance(raw.get(car), dict) and "route" in raw[car]
                                     for car in ("av", "human"))
@@ -403,10 +403,33 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
 
 
+# What each command imports first, with Ctrl-C held back: an interrupt inside torch's import
+# (C++ calling back into Python) aborts the interpreter with a screen of frames instead of
+# a KeyboardInterrupt; held back, it arrives as one once the import is done.
+_PRELOAD = {"run": ("moodcross.runner", "moodcross.analysis.report"),
+            "sweep": ("moodcross.sweep", "moodcross.runner", "moodcross.analysis.compare"),
+            "play": ("moodcross.runner",), "report": ("moodcross.analysis.report",),
+            "compare": ("moodcross.analysis.compare",)}
+
+
+def _preload(args: argparse.Namespace) -> None:
+    import importlib
+
+    from moodcross.stopping import blocked_signals
+
+    modules = _PRELOAD.get(args.command, ())
+    if getattr(args, "no_report", False):
+        modules = tuple(m for m in modules if m != "moodcross.analysis.report")
+    with blocked_signals():
+        for module in modules:
+            importlib.import_module(module)
+
+
 def _main(argv: Sequence[str] | None) -> int:
     argv = _attach_route_values(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
     args.argv = ["moodcross", *(sys.argv[1:] if argv is None else argv)]
+    _preload(args)
     try:
         return int(args.func(args))
     except Exception as exc:
