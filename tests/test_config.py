@@ -170,9 +170,10 @@ def test_diff_configs_lists_each_difference() -> None:
     a = StudyConfig()
     b = apply_overrides(a, participants=4, agent_target="td", driver_params={"k": 1})
     assert diff_configs(a, b) == [
-        "participants: 22 -> 4", 'agent.target: "q" -> "td"', "driver.params.k: (unset) -> 1"]
+        "participants: 22 -> 4", 'driver.source: "shipped default" -> "hand-set"',
+        'agent.target: "q" -> "td"', "driver.params.k: (unset) -> 1"]
     assert diff_configs(a, a) == []
-    assert diff_configs(a, b, ignore={"participants", "driver.params.k"}) == [
+    assert diff_configs(a, b, ignore={"participants", "driver.params.k", "driver.source"}) == [
         'agent.target: "q" -> "td"']
     one = apply_overrides(a, driver_params={"k": 1})
     assert diff_configs(one, apply_overrides(a, driver_params={"k": True})) == [
