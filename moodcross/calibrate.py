@@ -290,8 +290,30 @@ def search(bounds: Mapping[str, tuple[float, float]], start: Mapping[str, float]
                               0.0, 1.0) for i in range(len(keys))]
     if budget - count > 0:
         minimize(evaluate, lo, method="Nelder-Mead", bounds=[(0.0, 1.0)] * len(keys),
-                 options={"maxfev": budget - count, "initial_simplex": simplex,
+                 options={"maxfev": (budget - count) // 2, "initial_simplex": simplex,
                           "xatol": 1e-3, "fatol": 1e-4})
+    # Last, a compass search: one coordinate at a time, clipped to the box, so that optima on
+    # a bound (common here: the shortest approach the spec allows) are reached, which a
+    # simplex squeezed against a bound is not.
+    at = (np.array([best["values"][k] for k in keys]) - lows) / (highs - lows)
+    step = 0.25
+    while step >= 1 / 64 and count < budget:
+        improved = False
+        for i in range(len(keys)):
+            for sign in (1.0, -1.0):
+                if count >= budget:
+                    break
+                trial = at.copy()
+                trial[i] = min(1.0, max(0.0, trial[i] + sign * step))
+                if trial[i] == at[i]:
+                    continue
+                before = best["cost"]
+                evaluate(trial)
+                if best["cost"] < before:
+                    at, improved = trial, True
+                    break
+        if not improved:
+            step /= 2.0
     return best["values"], best["cost"], best["extra"], count
 
 

@@ -29,7 +29,9 @@ def test_shipped_net_matches_its_sources() -> None:
     assert shipped_matches_sources("crossing")
 
 
-def test_default_crossing_geometry(crossing) -> None:
+def test_default_crossing_geometry() -> None:
+    # the 160 m world of moodcross 0.1, whole routes; the default shares its net
+    crossing = load_network("crossing-v1")
     assert crossing.junction == "C"
     assert crossing.av_path.length == pytest.approx(160.0)
     assert crossing.human_path.length == pytest.approx(160.0)
@@ -61,7 +63,7 @@ def test_merging_routes_conflict_at_the_merge(crossing) -> None:
 
 
 def test_check_net_command_prints_the_crossing() -> None:
-    out = subprocess.run([sys.executable, "-m", "moodcross.cli", "check-net"],
+    out = subprocess.run([sys.executable, "-m", "moodcross.cli", "check-net", "crossing-v1"],
                          capture_output=True, text=True, check=True).stdout
     assert "conflict     x=101.60 y=98.40" in out
     assert "stop line -5.6 m" in out
