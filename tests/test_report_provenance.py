@@ -107,6 +107,7 @@ def test_driver_source_music_effect_and_calibration_are_read_or_not_recorded(tmp
     run_dir = write_synthetic_run(tmp_path / "run", participants=3, seed=1)
     bare = build_stats(load_run(run_dir))["provenance"]
     assert bare["driver"]["source"] == bare["driver"]["music_effect"] == NOT_RECORDED
+    assert not bare["driver"]["music_effect_set"]
     assert bare["network"]["warnings"] == NOT_RECORDED  # no manifest at all
     spec = tmp_path / "net.toml"
     spec.write_text('net = "x.net.xml"\n[calibration]\ntargets = "targets.toml"\n'
@@ -120,7 +121,7 @@ def test_driver_source_music_effect_and_calibration_are_read_or_not_recorded(tmp
     stats = build_stats(load_run(run_dir))
     p = stats["provenance"]
     assert p["driver"]["source"] == "hand-set" and p["driver"]["params_file"] == "none"
-    assert p["driver"]["music_effect"] == 0.0
+    assert p["driver"]["music_effect"] == 0.0 and p["driver"]["music_effect_set"]
     assert p["network"]["calibration"] == {"targets": "targets.toml",
                                            "source": "a recorded study"}
     assert p["network"]["warnings"] == []

@@ -103,7 +103,10 @@ def how_section(s: dict[str, Any]) -> str:
         ["driver", f"`{drv['name']}`"],
         ["driver parameters from", f"{drv['source']} (parameter file: {drv['params_file']})"],
         ["driver parameters set in the config", params],
-        ["music effect (`music_effect`; 0 = music has no effect)", str(drv["music_effect"])],
+        ["music effect (`music_effect`; 0 = music has no effect)",
+         str(drv["music_effect"]) + ("" if drv.get("music_effect_set", True)
+                                     or drv["music_effect"] == "not recorded"
+                                     else " (the driver's default; not set in the config)")],
         ["target reading (`agent.target`)", str(p["target"])],
         ["commit", str(p["commit"])],
         ["command", f"`{p['command']}`"],

@@ -23,6 +23,9 @@ NOT_RECORDED = "not recorded"
 PAPER_SESSION_MIN = 30.0  # "Each experiment lasted approximately 30 minutes."
 PAUSE_TRIAL_S = 3.0  # "a 3 second pause was introduced between trials"
 PAUSE_BLOCK_S = 3.0  # "A 3 second pause before the beginning of each block"
+#: the `music_effect` a driver uses when the config does not set it (drivers/traits.py; the
+#: analysis does not import the drivers)
+MUSIC_EFFECT_DEFAULT = {"mood": 1.0}
 
 #: Settings against the paper's text: (config key, the paper's value or None if it states
 #: none, why the default is what it is). docs/config.md has the quotes.
@@ -108,7 +111,9 @@ def driver(config: dict[str, Any] | None) -> dict[str, Any]:
         "source": _or_not_recorded(_get(config, "driver.source")),
         "params_file": NOT_RECORDED if params_file is None else (params_file or "none"),
         "params": params,
-        "music_effect": params.get("music_effect", NOT_RECORDED),
+        "music_effect": params.get("music_effect", MUSIC_EFFECT_DEFAULT.get(
+            str(_get(config, "driver.name")), NOT_RECORDED)),
+        "music_effect_set": "music_effect" in params,  # False: the driver's default
     }
 
 
