@@ -107,6 +107,8 @@ def test_the_recipe_makes_its_runs_and_its_tables_check_clean(tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.skipif(os.environ.get("MOODCROSS_DOCS_CHECK") != "1",
-                    reason="full-size runs (~10 min on 2 cores); set MOODCROSS_DOCS_CHECK=1")
+                    reason="19 full-size runs (about 100 s each on 2 cores); set "
+                    "MOODCROSS_DOCS_CHECK=1 (and MOODCROSS_DOCS_RUNS=DIR to reuse finished runs)")
 def test_the_docs_tables_match_the_code(tmp_path):
-    assert docs_tables().main(["--check", "--runs", str(tmp_path / "runs")]) == 0
+    runs = os.environ.get("MOODCROSS_DOCS_RUNS") or str(tmp_path / "runs")
+    assert docs_tables().main(["--check", "--runs", runs]) == 0
