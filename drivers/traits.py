@@ -43,7 +43,7 @@ class MoodParams:
 
     # -- the population of participants (between-person spread) --
     cruise_share_mean: float = param(
-        0.75,
+        0.854,
         unit="x limit",
         low=0.1,
         high=0.96,
@@ -53,7 +53,7 @@ class MoodParams:
         0.072, unit="x limit", low=0, high=0.3, doc="between-participant sd of the cruise share"
     )
     accel_mean: float = param(
-        2.3, unit="m/s^2", low=0.3, high=6, doc="mean rate at which a driver raises its speed"
+        3.606, unit="m/s^2", low=0.3, high=6, doc="mean rate at which a driver raises its speed"
     )
     accel_sd: float = param(0.3, unit="m/s^2", low=0, high=3, doc="sd of the acceleration")
     gap_mean: float = param(
@@ -65,7 +65,7 @@ class MoodParams:
     )
     gap_sd: float = param(0.5, unit="s", low=0, high=5, doc="sd of the accepted gap")
     hesitation_mean: float = param(
-        1.2,
+        1.157,
         unit="s",
         low=0,
         high=10,
@@ -73,7 +73,7 @@ class MoodParams:
     )
     hesitation_sd: float = param(0.5, unit="s", low=0, high=5, doc="sd of the hesitation")
     reaction_delay_mean: float = param(
-        0.7,
+        1.2,
         unit="s",
         low=0,
         high=3,
@@ -303,6 +303,9 @@ def _lognormal_factor(cv: float, z: float) -> float:
 
 V1_DEFAULTS: dict[str, float] = {
     "cruise_share_mean": 0.72,
+    "accel_mean": 2.3,
+    "hesitation_mean": 1.2,
+    "reaction_delay_mean": 0.7,
     "cruise_share_sd": 0.048,
     "gap_mean": 1.5,
     "sensitivity_mean": 0.9,

@@ -3,14 +3,13 @@
 
 from __future__ import annotations
 
-import dataclasses
 import tomllib
 from pathlib import Path
 
 import pytest
 
 from moodcross.calibrate import in_band, measure
-from moodcross.targets import Sample, load_targets
+from moodcross.targets import load_targets
 from sumo_net.netbuild import NETWORKS_DIR
 from sumo_net.spec import load_network
 
@@ -19,9 +18,8 @@ ROOT = Path(__file__).parents[1]
 
 @pytest.fixture(scope="module")
 def measured() -> tuple[dict[str, float], dict]:
-    targets = load_targets(ROOT / "moodcross" / "paper_targets.toml")
-    small = dataclasses.replace(targets, sample=Sample(participants=4, explore_trials=6,
-                                                       exploit_trials=4))
+    # the file's own sample (8 participants), as the calibration simulated it
+    small = load_targets(ROOT / "moodcross" / "paper_targets.toml")
     recorded = tomllib.loads((NETWORKS_DIR / "crossing" / "crossing.toml").read_text())
     return measure(load_network(), "mood", {}, small), recorded["calibration"]
 
@@ -41,6 +39,6 @@ def test_the_default_meets_the_targets_its_calibration_met(measured) -> None:
     for name, value in calibration["achieved"].items():
         if in_band(value, targets[name].band):  # met by the calibration: met here too
             assert in_band(achieved[name], targets[name].band), (name, achieved[name])
-    # the session length, met or not, is what the calibration found (a smaller sample here)
+    # the session length, met or not, is what the calibration found
     assert achieved["session_minutes"] == pytest.approx(
-        calibration["achieved"]["session_minutes"], rel=0.2)
+        calibration["achieved"]["session_minutes"], abs=0.01)

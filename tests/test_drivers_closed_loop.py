@@ -1,9 +1,11 @@
 """Closed-loop checks of the mood driver against a scripted AV on the point-mass crossing.
 
 A unit test of the driver, not of the world: `drivers.testing` moves both cars as point
-masses (accel 3, decel 6 m/s^2) on the default network's nominal geometry. The last tests
-pin the calibration the study depends on: under sad music a FAST AV is safe, under happy
-music it risks a crash, so knowing the music pays most under sad music.
+masses (accel 3, decel 6 m/s^2) on the 160 m crossing's nominal geometry (`crossing-v1`).
+The driver is `mood-v1`, the values of moodcross 0.1, and the last tests pin the pattern
+those values were tuned to give (docs/drivers.md, "Calibration"): under sad music a FAST AV
+is safe, under happy music it risks a crash, so knowing the music pays most under sad music.
+The current `mood` driver is not tuned to give it: the study measures what it gives.
 """
 
 from __future__ import annotations
@@ -12,7 +14,7 @@ import numpy as np
 import pytest
 
 from drivers.base import Mood
-from drivers.mood import make_mood_driver
+from drivers.mood import make_mood_v1_driver
 from drivers.testing import ScriptedAV, run_trial
 
 PARTICIPANTS = 30
@@ -23,7 +25,7 @@ def outcomes(plan: str, participants: int = PARTICIPANTS, trials: int = TRIALS):
     """{mood: [[Outcome per trial] per participant]} with keyed, mood-independent seeds."""
     out: dict[Mood, list] = {m: [] for m in Mood}
     for p in range(participants):
-        driver = make_mood_driver({}, np.random.default_rng([2024, p]))
+        driver = make_mood_v1_driver({}, np.random.default_rng([2024, p]))
         for m in Mood:
             out[m].append(
                 [
