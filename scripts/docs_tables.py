@@ -37,6 +37,9 @@ from moodcross.analysis.report import build_stats  # noqa: E402
 # -- the recipe: which `moodcross run` arguments make which table's rows ----------------------
 #: table name -> docs it appears in, its columns (keys of COLUMNS) and its rows: (row label,
 #: run directory name, `moodcross run` arguments, config overrides written to a config file).
+#: moodcross 0.1's settings, for the tables of docs/design.md that record it (v1)
+V1_FLAGS = ["--driver", "mood-v1", "--net", "crossing-v1"]
+V1_AGENT = {"learning_rate": 0.0005}
 RECIPE: dict[str, dict[str, Any]] = {
     "defaults": {
         "docs": ["README.md"],
@@ -51,13 +54,13 @@ RECIPE: dict[str, dict[str, Any]] = {
             ("control, seed 2", "blind-seed2", ["--seed", "2", "--driver", "mood-blind"], {}),
         ],
     },
-    "targets": {  # docs/design.md: the three readings of the paper's update, seeds 0-2
+    "targets": {  # docs/design.md: the v1 record (moodcross 0.1's world, driver and lr)
         "docs": ["docs/design.md"],
         "columns": ["unaware_aware", "gain_happy_sad", "gain_participant", "claims", "music",
                     "timed_out", "brake_start"],
         "rows": [
-            (f"{target}, seed {seed}", f"{target}-seed{seed}", ["--seed", str(seed)],
-             {"agent": {"target": target}})
+            (f"{target}, seed {seed}", f"v1-{target}-seed{seed}",
+             ["--seed", str(seed), *V1_FLAGS], {"agent": {"target": target, **V1_AGENT}})
             for target in ("q", "mc", "td") for seed in (0, 1, 2)
         ],
     },
@@ -66,8 +69,10 @@ RECIPE: dict[str, dict[str, Any]] = {
         "columns": ["explore_unaware_aware", "gain_happy_sad", "gain_participant", "claims",
                     "timed_out", "brake_start", "crashes"],
         "rows": [
-            (f"{net}, {driver}", f"{net}-{driver}",
-             ["--seed", "0", "--net", f"{{nets}}/{net}.toml", "--driver", driver], {})
+            (f"{net}, {driver}", f"v1-{net}-{driver}",
+             ["--seed", "0", "--net", f"{{nets}}/{net}.toml", "--driver", "mood-v1",
+              *(["--driver-param", "music_effect=0"] if driver == "mood-blind" else [])],
+             {"agent": V1_AGENT})
             for net in ("long50", "major_minor") for driver in ("mood", "mood-blind")
         ],
     },
