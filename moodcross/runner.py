@@ -42,7 +42,7 @@ from moodcross.progress import Progress
 from moodcross.records import is_done, merge_parts
 from moodcross.session import study_network
 from moodcross.stopping import RunInterrupted, StopSignals
-from moodcross.workers import check_ray_address, counts, run_processes, run_ray
+from moodcross.workers import counts, run_processes, run_ray, start_ray
 from sumo_net.spec import NetworkSpec
 
 MAX_TRIALS = 1_000_000  # a study's recorded trials (participants x blocks x trials_per_block)
@@ -140,13 +140,17 @@ def run_study(config: StudyConfig, settings: RunSettings, *, report: bool = Fals
     _validate_driver(config, spec.step_length)
     inputs = rundir.hash_inputs(input_files(config))
     _check_size(config, settings)
-    if settings.backend == "ray" and settings.ray_address:
-        check_ray_address(settings.ray_address)  # in seconds, before the run directory
+    # Ray joined (in seconds, or one line) before the run directory is touched
+    ray_started = settings.backend == "ray" and start_ray(settings)
     out = settings.out if settings.out is not None else default_out(config)
     try:
         return _execute(config, settings, out, inputs, report, spec, progress)
     finally:
         rundir.unlock(out)
+        if ray_started:
+            import ray
+
+            ray.shutdown()
 
 
 def _execute(config: StudyConfig, settings: RunSettings, out: Path,

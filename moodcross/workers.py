@@ -4,13 +4,15 @@ already on disk); a participant that never started is left for the resume, not f
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import logging
 import multiprocessing as mp
 import os
 import sys
+import tempfile
 import traceback
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
@@ -195,25 +197,63 @@ def check_ray_address(address: str) -> None:
                              "one") from None
 
 
-def run_ray(config: StudyConfig, pending: Sequence[int], run_dir: Path, settings: RunSettings,
-            progress: Progress, stop: StopSignals) -> list[Failure]:
-    try:
-        import ray
-    except ImportError:
-        raise MoodcrossError("--backend ray needs Ray: pip install 'moodcross[ray]'") from None
-    from moodcross.records import PartWriter
+RAY_JOIN_TRIES = "5"
+"""Attempts (about a second each) to join the cluster at --ray-address; Ray's own default
+is 20, and more where its GCS keeps state in RocksDB."""
 
-    started_here = not ray.is_initialized()
-    if started_here:
+
+def start_ray(settings: RunSettings) -> bool:
+    """Join the cluster at `settings.ray_address` (or start a local one) unless Ray is up
+    already; True if this call started it (the caller then shuts it down). Ray's own log
+    lines while it tries are held back: a failure is one line."""
+    with blocked_signals():  # an interrupt inside Ray's C extension import would abort
         try:
+            import ray
+        except ImportError:
+            raise MoodcrossError("--backend ray needs Ray: pip install 'moodcross[ray]'") \
+                from None
+    if ray.is_initialized():
+        return False
+    if settings.ray_address:
+        check_ray_address(settings.ray_address)
+        os.environ.setdefault("RAY_gcs_server_port_wait_time_s", RAY_JOIN_TRIES)
+    try:
+        with _stderr_held_back():
             ray.init(address=settings.ray_address, include_dashboard=False,
                      num_cpus=None if settings.ray_address else settings.worker_count(),
                      log_to_driver=False, logging_level=logging.ERROR)
-        except Exception as exc:  # ConnectionError, a version mismatch, ...
-            lines = str(exc).strip().splitlines()
-            raise MoodcrossError(f"--ray-address {settings.ray_address or '(local)'}: cannot "
-                                 f"start or join Ray: {lines[0] if lines else type(exc).__name__}"
-                                 ) from None
+    except Exception as exc:  # ConnectionError, a version mismatch, ...
+        lines = str(exc).strip().splitlines()
+        raise MoodcrossError(f"--ray-address {settings.ray_address or '(local)'}: cannot "
+                             f"start or join Ray: {lines[0] if lines else type(exc).__name__}"
+                             ) from None
+    return True
+
+
+@contextlib.contextmanager
+def _stderr_held_back() -> Iterator[None]:
+    """File descriptor 2 into a scratch file (Ray's C++ core logs there directly)."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    try:
+        with tempfile.TemporaryFile() as scratch:
+            os.dup2(scratch.fileno(), 2)
+            try:
+                yield
+            finally:
+                sys.stderr.flush()
+                os.dup2(saved, 2)
+    finally:
+        os.close(saved)
+
+
+def run_ray(config: StudyConfig, pending: Sequence[int], run_dir: Path, settings: RunSettings,
+            progress: Progress, stop: StopSignals) -> list[Failure]:
+    import ray
+
+    from moodcross.records import PartWriter
+
+    started_here = start_ray(settings)
     task = ray.remote(num_cpus=1, max_retries=0)(participant_rows)
     refs = {task.remote(config, p): p for p in pending}
     failures: list[Failure] = []

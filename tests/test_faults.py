@@ -243,3 +243,4 @@ def test_an_axis_key_with_separators_stays_in_the_figure_file_name(two_runs: lis
     assert figures == ["gain_by_driver_params_x_ESCAPE.png", "gain_by_seed.png"], figures
     assert not list(tmp_path.rglob("ESCAPE*")) or all(
         p.parent == out for p in tmp_path.rglob("*ESCAPE*"))
+
