@@ -425,10 +425,11 @@ def _preload(args: argparse.Namespace) -> None:
             importlib.import_module(module)
 
 
-def _main(argv: Sequence[str] | None) -> int:
-    argv = _attach_route_values(sys.argv[1:] if argv is None else argv)
+def _main(given: Sequence[str] | None) -> int:
+    program = given is None  # the `moodcross` program itself, not a caller in Python
+    argv = _attach_route_values(sys.argv[1:] if given is None else given)
     args = build_parser().parse_args(argv)
-    args.argv = ["moodcross", *(sys.argv[1:] if argv is None else argv)]
+    args.argv = ["moodcross", *(sys.argv[1:] if given is None else given)]
     _preload(args)
     try:
         return int(args.func(args))
@@ -441,7 +442,7 @@ def _main(argv: Sequence[str] | None) -> int:
             raise
         code = getattr(exc, "exit_code", None)  # a run stopped by a signal: 128 + signal
         print(f"moodcross: {'' if code else 'error: '}{exc}", file=sys.stderr)
-        if code and argv is None:
+        if code and program:
             # the program itself (not a caller in Python): everything is on disk, so skip
             # torch's ~1 s interpreter teardown and exit now, as a stop request asks
             sys.stdout.flush()
