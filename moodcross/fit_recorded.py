@@ -96,17 +96,22 @@ def moments(frame: pd.DataFrame) -> dict[str, tuple[float, float]]:
     return out
 
 
-def simulate(recorded: Recorded, driver: str, params: Mapping[str, Any], seed: int
-             ) -> pd.DataFrame:
-    """The recorded trials again, with simulated participants of the candidate population."""
+REPLICAS = 3  # simulated participants per recorded one: less simulation noise in the moments
+
+
+def simulate(recorded: Recorded, driver: str, params: Mapping[str, Any], seed: int,
+             replicas: int = REPLICAS) -> pd.DataFrame:
+    """The recorded trials again, each recorded participant's trials by `replicas` simulated
+    participants of the candidate population."""
     from moodcross.session import study_network
 
     trial = Trial(study_network(recorded.config), driver, dict(params))
     rows = []
     try:
-        for participant, group in recorded.trials.groupby("participant"):
+        for (participant, group), r in ((pg, r) for pg in recorded.trials.groupby("participant")
+                                        for r in range(replicas)):
             for k, row in enumerate(group.itertuples()):
-                rng = np.random.default_rng([seed, int(participant), int(row.trial)])
+                rng = np.random.default_rng([seed, int(participant), r, int(row.trial)])
                 trial.reset(rng, row.mood, new_participant=k == 0)
                 plan = iter(recorded.actions.get((int(participant), int(row.trial)), ()))
                 point = "start"
@@ -116,7 +121,7 @@ def simulate(recorded: Recorded, driver: str, params: Mapping[str, Any], seed: i
                 if s["crashed"]:
                     continue
                 h, a = s["human_time"], s["av_time"]
-                rows.append({"participant": participant, "mood": row.mood,
+                rows.append({"participant": f"{participant}.{r}", "mood": row.mood,
                              "human_time": h, "human_speed": s["human_mean_speed"],
                              "human_first": float(h is not None and (a is None or h < a))})
     finally:

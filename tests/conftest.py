@@ -16,7 +16,9 @@ from sumo_net.world import World, open_world
 
 @pytest.fixture(scope="session")
 def crossing() -> NetworkSpec:
-    return load_network()
+    """The 160 m world of moodcross 0.1 (whole routes, FAST 14 m/s): the world's mechanics are
+    tested on one fixed geometry, whatever the calibrated default's starts and speeds are."""
+    return load_network("crossing-v1")
 
 
 @pytest.fixture

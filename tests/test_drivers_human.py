@@ -94,7 +94,8 @@ def test_scripted_drive_forward_brake_reverse_on_real_sumo(tmp_path: Path, no_wo
     keys = tmp_path / "keys.csv"
     keys.write_text("time,key,event\n0.5,up,press\n6,up,release\n6,down,press\n8.5,down,"
                     "release\n8.6,r,press\n9.6,r,release\n9.7,up,press\n")
-    env = CrossingEnv(driver="human", driver_params={"input": str(keys)}, driver_seed=0)
+    env = CrossingEnv("crossing-v1", driver="human", driver_params={"input": str(keys)},
+                      driver_seed=0)  # the 160 m world: room to reach 14 m/s
     speeds: dict[float, float] = {}
 
     def log(env, snap) -> None:

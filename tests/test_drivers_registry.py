@@ -15,7 +15,7 @@ from drivers import registry
 from drivers.base import Driver, DriverError, Mood
 from drivers.mood import make_mood_driver
 
-BUILTINS = ["human", "mood", "mood-blind", "replay", "sumo"]
+BUILTINS = ["human", "mood", "mood-blind", "mood-v1", "replay", "sumo"]
 
 
 def test_builtins_are_registered_as_entry_points_with_descriptions():
@@ -38,7 +38,7 @@ def test_unknown_name_lists_drivers_and_suggests_the_closest():
         registry.load_driver("mod")
     msg = str(err.value)
     assert "unknown driver 'mod'; did you mean 'mood'?" in msg
-    assert "available: human, mood, mood-blind, replay, sumo" in msg
+    assert "available: human, mood, mood-blind, mood-v1, replay, sumo" in msg
     with pytest.raises(DriverError, match=r"unknown driver 'qqqq'; available: human, mood"):
         registry.load_driver("qqqq")
 

@@ -73,7 +73,8 @@ def test_rgb_array_shows_the_current_state_including_the_last_frame() -> None:
 
 
 def test_a_crash_frame_shows_the_crash() -> None:
-    env = CrossingEnv(render_mode="rgb_array", driver_seed=1)
+    # a participant of the v1 world and driver known to meet a FAST AV
+    env = CrossingEnv("crossing-v1", driver="mood-v1", render_mode="rgb_array", driver_seed=1)
     env.reset(seed=25, options={"mood": "happy"})
     before = env.render()
     done = False

@@ -10,7 +10,7 @@ import pytest
 from moodcross.cli import main
 from moodcross.fit_recorded import RecordingError, fit_recording, load_recording, moments
 
-STUDY = "participants = 6\nblocks = 2\ntrials_per_block = 8\nexplore_blocks = 1\nseed = 4\n"
+STUDY = "participants = 8\nblocks = 2\ntrials_per_block = 10\nexplore_blocks = 1\nseed = 4\n"
 
 
 @pytest.fixture(scope="module")

@@ -30,8 +30,9 @@ os.environ["SDL_VIDEODRIVER"] = "dummy"
 os.environ["SDL_AUDIODRIVER"] = "dummy"
 pygame = pytest.importorskip("pygame", reason="pip install -e '.[test]' installs pygame-ce")
 
+# the 160 m world: the key timeline below needs its room (6 s of accelerating before the line)
 SMALL = "blocks = 2\ntrials_per_block = 2\nexplore_blocks = 1\nwarmup_trials = 1\n" \
-        "participants = 4\n"
+        "participants = 4\n[network]\nspec = \"crossing-v1\"\n"
 # accelerate, brake to a stop before the crossing, back up 3 m, go on
 KEYS = ("time,key,event\n0.5,up,press\n6.0,up,release\n6.0,down,press\n8.5,down,release\n"
         "8.6,r,press\n9.6,r,release\n9.7,up,press\n40,up,release\n")
@@ -119,7 +120,7 @@ def test_recorded_controls_replayed_reproduce_the_positions(study, no_world_left
     for row in trials:
         trial = int(row["trial"])
         recorded = read_csv(study / "controls" / "p000" / f"t{trial:03d}.csv")
-        env = CrossingEnv(driver="replay", driver_seed=0, driver_params={
+        env = CrossingEnv(config.network.spec, driver="replay", driver_seed=0, driver_params={
             "file": str(study / "controls" / "p000" / f"t{trial:03d}.csv")})
         positions: dict[int, float] = {}
 

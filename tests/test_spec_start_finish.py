@@ -37,7 +37,7 @@ def test_start_and_finish_set_the_drive(tmp_path) -> None:
 def test_the_world_ends_a_cars_trial_at_its_finish(tmp_path) -> None:
     s = load_network(spec(tmp_path, "start = 70.0\nfinish = 115.0",
                           "start = 70.0\nfinish = 112.0"))
-    trial = Trial(s, "mood", {})
+    trial = Trial(s, "mood-v1", {})  # a driver that lets a FAST AV by on this geometry
     try:
         for k in range(4):  # trials after trials whose cars left SUMO early reset cleanly
             trial.reset(np.random.default_rng([1, k]), "sad" if k % 2 else "happy",

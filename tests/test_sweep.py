@@ -131,7 +131,7 @@ def test_a_finished_run_whose_input_file_changed_is_refused(tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["sweep", str(sweep), "--out", str(out), "--quiet", "--workers", "1"]) == 0
     spec = tmp_path / "crossing.toml"
-    spec.write_text(spec.read_text().replace("fast_speed = 14.0", "fast_speed = 13.0"))
+    spec.write_text(spec.read_text().replace("timeout_penalty = 100.0", "timeout_penalty = 90.0"))
     capsys.readouterr()
     assert main(["sweep", str(sweep), "--out", str(out), "--quiet", "--workers", "1"]) == 2
     err = capsys.readouterr().err

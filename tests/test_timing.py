@@ -239,6 +239,7 @@ def test_a_run_with_many_timed_out_trials_says_so(tmp_path: Path, monkeypatch, c
     monkeypatch.chdir(tmp_path)
     (tmp_path / "slow.toml").write_text(
         "participants = 1\nblocks = 2\ntrials_per_block = 2\nexplore_blocks = 1\n"
+        '[network]\nspec = "crossing-v1"\n'
         "[driver.params]\ncruise_share_mean = 0.1\ncruise_share_sd = 0.0\n")
     assert main(["run", "--config", "slow.toml", "--out", "run", "--quiet", "--no-report",
                  "--workers", "1"]) == 0
@@ -252,7 +253,7 @@ def test_a_run_with_many_timed_out_trials_says_so(tmp_path: Path, monkeypatch, c
     shares = [sum(r[col] == "1" for r in rows) / len(rows)
               for col in ("av_timed_out", "human_timed_out")]
     assert shares[1] == 1.0  # every trial: the crawling human never arrives
-    assert timeout_warning(*shares, load_network().max_trial_time) in err
+    assert timeout_warning(*shares, load_network("crossing-v1").max_trial_time) in err
     assert "with the human car still driving" in err and "the driver is slower" in err
 
 

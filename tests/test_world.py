@@ -244,8 +244,8 @@ def test_background_vehicles_never_count_as_our_crash(tmp_path: Path, crossing,
         '<vehicle id="parked" type="bg" depart="0" departPos="60"><route edges="W2C C2E"/>'
         '<stop lane="W2C_0" endPos="65" duration="1000"/></vehicle></routes>')
     spec_file = tmp_path / "bg.toml"
-    spec_file.write_text((folder / "crossing.toml").read_text()
-                         .replace('net = "crossing.net.xml"',
+    spec_file.write_text((folder.parent / "crossing-v1" / "crossing-v1.toml").read_text()
+                         .replace('net = "../crossing/crossing.net.xml"',
                                   f'net = "{crossing.net_file}"\nroutes = "{routes}"'))
     world = make_world(load_network(spec_file))
     snap = world.reset(1)

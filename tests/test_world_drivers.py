@@ -17,6 +17,9 @@ SLOW = 1  # a fixed AV policy: SLOW at every decision
 pytestmark = pytest.mark.usefixtures("no_world_left_open")
 
 
+# the 160 m world (whole routes): long enough for the speeds these tests read off a drive
+V1_WORLD = "crossing-v1"
+
 def human_times(env: CrossingEnv, mood: str, trials: int, first_seed: int = 0,
                 action: int = SLOW) -> list[float]:
     times = []
@@ -36,7 +39,8 @@ def test_sad_music_makes_most_participants_slower() -> None:
     slower = 0
     gaps = []
     for participant in range(8):
-        env = CrossingEnv(driver="mood", driver_seed=100 + participant)
+        # on the 160 m world there is room to cruise, where the music moves the speed
+        env = CrossingEnv(V1_WORLD, driver="mood", driver_seed=100 + participant)
         happy = np.mean(human_times(env, "happy", 6))
         sad = np.mean(human_times(env, "sad", 6))
         env.close()
@@ -91,12 +95,12 @@ def human_track(env: CrossingEnv, seed: int, mood: str) -> list[tuple[float, flo
 
 
 def test_replay_reproduces_its_recorded_positions(tmp_path: Path) -> None:
-    recorded = human_track(CrossingEnv(driver="mood", driver_seed=5), 3, "sad")
+    recorded = human_track(CrossingEnv(V1_WORLD, driver="mood", driver_seed=5), 3, "sad")
     start = recorded[0][1]
     csv = tmp_path / "drive.csv"
     csv.write_text("time,position\n" + "".join(f"{t!r},{p - start!r}\n" for t, p in recorded))
-    replayed = human_track(CrossingEnv(driver="replay", driver_params={"file": str(csv)}), 3,
-                           "happy")
+    replayed = human_track(CrossingEnv(V1_WORLD, driver="replay",
+                                       driver_params={"file": str(csv)}), 3, "happy")
     n = min(len(recorded), len(replayed))
     assert n > 100 and abs(len(recorded) - len(replayed)) <= 1
     errors = [abs(a[1] - b[1]) for a, b in zip(recorded[:n], replayed[:n], strict=True)]
@@ -138,7 +142,7 @@ def test_a_third_party_driver_found_through_its_entry_point(tmp_path: Path,
     monkeypatch.syspath_prepend(str(tmp_path))
     assert available_drivers()["steady"].startswith("Drives at a steady 9 m/s")
     assert callable(load_driver("steady"))
-    env = CrossingEnv(driver="steady")
+    env = CrossingEnv(V1_WORLD, driver="steady")
     happy = human_times(env, "happy", 1)
     sad = human_times(env, "sad", 1)
     env.close()

@@ -46,6 +46,7 @@ from moodcross.records import (
     repair_parts,
 )
 from moodcross.session import agent_config, make_env, run_trial
+from moodcross.stopping import blocked_signals
 from sumo_net.env import CrossingEnv
 from sumo_net.spec import NetworkSpec
 from sumo_net.world import Snapshot
@@ -288,19 +289,22 @@ class PlaySession:
         train_s = time.perf_counter() - started
         path = _agent_file(study, p, plan.trial)
         tmp = path.with_name(path.name + ".tmp")
-        agent.save(tmp)
-        writer.write_trial(outcome.trial_row, outcome.decision_rows)
-        tmp.replace(path)
-        for old in agent_files(study, p):
-            if old != path:
-                old.unlink()
         periods = self.periods
-        self.log["trials"].append({
-            "trial": plan.trial, "block": plan.block, "train_s": round(train_s, 4),
-            "steps": len(periods) + 1,
-            "mean_step_s": round(sum(periods) / len(periods), 5) if periods else None,
-            "worst_step_s": round(max(periods), 5) if periods else None})
-        self._save_log()
+        # the trial's records, the agent and the session log are committed together: a stop
+        # signal arriving meanwhile takes effect once they all agree
+        with blocked_signals():
+            agent.save(tmp)
+            writer.write_trial(outcome.trial_row, outcome.decision_rows)
+            tmp.replace(path)
+            for old in agent_files(study, p):
+                if old != path:
+                    old.unlink()
+            self.log["trials"].append({
+                "trial": plan.trial, "block": plan.block, "train_s": round(train_s, 4),
+                "steps": len(periods) + 1,
+                "mean_step_s": round(sum(periods) / len(periods), 5) if periods else None,
+                "worst_step_s": round(max(periods), 5) if periods else None})
+            self._save_log()
 
     def _finish(self, agent: LearnerPair) -> None:
         study, p = self.opts.study, self.p
