@@ -21,8 +21,8 @@ SOURCE = 'source = "a sentence of the paper"'
 def spec_file(tmp_path: Path, av_start: float, name: str = "world.toml") -> Path:
     path = tmp_path / name
     path.write_text(f'net = "{NET}"\n[av]\nroute = ["W2C", "C2E"]\nstart = {av_start}\n'
-                    'finish = 125.0\n[human]\nroute = ["S2C", "C2N"]\nstart = 50.0\n'
-                    'finish = 120.0\n')
+                    'finish = 125.0\n[human]\nroute = ["S2C", "C2N"]\nstart = 80.0\n'
+                    'finish = 110.0\n')
     return path
 
 

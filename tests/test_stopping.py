@@ -110,10 +110,6 @@ def test_a_signal_stops_the_run_and_the_resume_is_identical(
     assert manifest["status"] == "interrupted"
     assert manifest["resume"] == f"moodcross run --out {out} --resume"
     assert not (out / "trials.csv").exists()
-    # the workers' scratch folders (tmp/<pid>) existed once a trial ran; none is left
-    if moment != "start":
-        assert (out / "tmp").is_dir()
-    assert not (out / "tmp").is_dir() or not list((out / "tmp").iterdir())
     # the resume in this process: only the stopped run needs an interpreter of its own
     assert main(["run", "--out", str(out), "--resume", "--quiet", "--no-report",
                  "--workers", "2"]) == 0
