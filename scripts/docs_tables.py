@@ -236,10 +236,14 @@ def _pattern(name: str) -> re.Pattern[str]:
                       rf"{re.escape(name)} -->)", re.S)
 
 
-def run(docs_root: Path, runs: Path, check: bool, small: bool) -> list[str]:
-    """Rewrite (or, with check, compare) every table; the problems found, one line each."""
+def run(docs_root: Path, runs: Path, check: bool, small: bool,
+        only: list[str] | None = None) -> list[str]:
+    """Rewrite (or, with check, compare) every table (or those in `only`); the problems found,
+    one line each."""
     problems = []
     for name, recipe in RECIPE.items():
+        if only and name not in only:
+            continue
         table = render(name, runs, small)
         for doc in recipe["docs"]:
             path = docs_root / doc
@@ -268,8 +272,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--docs", type=Path, default=ROOT,
                         help="folder holding README.md and docs/ (default: the checkout)")
     parser.add_argument("--small", action="store_true", help="tiny runs, for tests")
+    parser.add_argument("--table", action="append", choices=list(RECIPE),
+                        help="only this table (repeatable; default: all)")
     args = parser.parse_args(argv)
-    problems = run(args.docs, args.runs, args.check, args.small)
+    problems = run(args.docs, args.runs, args.check, args.small, args.table)
     for line in problems:
         print(f"docs_tables: {line}", file=sys.stderr)
     if not problems:
