@@ -9,6 +9,7 @@ from __future__ import annotations
 import os
 import stat
 from pathlib import Path
+from typing import Any
 
 MIB = 1 << 20
 TEXT_LIMIT = 16 * MIB
@@ -34,3 +35,21 @@ def file_problem(path: Path | str, limit: int | None = TEXT_LIMIT) -> str | None
     if limit is not None and info.st_size > limit:
         return f"is {info.st_size / MIB:.0f} MiB, more than the {limit // MIB} MiB limit"
     return None
+
+
+def read_toml(path: Path, kind: str, error: type[Exception]) -> dict[str, Any]:
+    """A user's TOML file as a table; every way it cannot be read is one `error` naming the
+    file and the `kind` of file it should be ("targets file", ...)."""
+    import tomllib
+
+    problem = file_problem(path)
+    if problem:
+        raise error(f"{path}: not a readable {kind}: it {problem}")
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise error(f"{path}: no such {kind}") from None
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise error(f"{path}: not a readable {kind}: {exc}") from None
+    except RecursionError:
+        raise error(f"{path}: not a readable {kind}: nested too deeply") from None

@@ -321,20 +321,9 @@ def config_from_data(data: dict[str, Any], *, source: str = "config.toml",
 
 def read_params_file(path: Path) -> tuple[dict[str, Scalar], str]:
     """The [driver.params] of a driver-parameter file and its [driver] source."""
-    from drivers.files import file_problem
+    from drivers.files import read_toml
 
-    problem = file_problem(path)
-    if problem:
-        raise ConfigError(f"{path}: not a readable driver-parameter file: it {problem}")
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: no such driver-parameter file") from None
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise ConfigError(f"{path}: not a readable driver-parameter file: {exc}") from None
-    except RecursionError:
-        raise ConfigError(f"{path}: not a readable driver-parameter file: nested too "
-                          "deeply") from None
+    data = read_toml(path, "driver-parameter file", ConfigError)
     driver = data.get("driver")
     if not isinstance(driver, dict) or not isinstance(driver.get("params", {}), dict):
         raise ConfigError(f"{path}: a driver-parameter file needs a [driver.params] table")

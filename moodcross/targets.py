@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import difflib
 import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -90,19 +89,9 @@ class Targets:
 def load_targets(path: Path | str) -> Targets:
     path = Path(path)
     where = path.name
-    from drivers.files import file_problem
+    from drivers.files import read_toml
 
-    problem = file_problem(path)
-    if problem:
-        raise TargetsError(f"{path}: not a readable targets file: it {problem}")
-    try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise TargetsError(f"{path}: no such targets file") from None
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise TargetsError(f"{path}: not a readable targets file: {exc}") from None
-    except RecursionError:
-        raise TargetsError(f"{path}: not a readable targets file: nested too deeply") from None
+    raw = read_toml(path, "targets file", TargetsError)
     known = {"network", "driver", "seed", "evaluations", "sample", "targets", "free", "fixed"}
     for key in raw:
         if key not in known:
