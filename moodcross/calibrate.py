@@ -115,43 +115,53 @@ def _run(trial: Trial, policy: Callable[[str], int]) -> tuple[float, dict[str, A
     return trial.snap.time, trial.summary()
 
 
-def _human_alone(trial: Trial, enter: float, leave: float) -> Passage:
-    """The human's passage with the AV standing at its start (it BRAKEs until the human is
-    through), then the AV goes FAST so that the trial ends."""
+def _passage(trial: Trial, car: str, enter: float, leave: float,
+             command: Callable[[], DriverCommand | None],
+             after: Callable[[str | None, float | None], None]) -> Passage:
+    """Step the started trial to its end, timing `car`'s ("av" or "human") passage through
+    the conflict zone; `command` gives the human's command (None: its driver's) and `after`
+    sees each step's decision point and the leaving time so far."""
     t_in = t_out = None
-    trial.decide(BRAKE)
-    standing = True
     while True:
-        point = trial.advance()
+        point = trial.advance(command())
         snap = trial.snap
-        if t_in is None and snap.human_pos >= enter:
+        pos, done = (snap.av_pos, snap.av_done) if car == "av" else \
+            (snap.human_pos, snap.human_done)
+        if t_in is None and pos >= enter:
             t_in = snap.time
-        if t_out is None and (snap.human_pos >= leave or snap.human_done):
+        if t_out is None and (pos >= leave or done):
             t_out = snap.time
         if point == "end":
             return Passage(t_in, t_out)
-        if point is not None or (standing and t_out is not None):
-            standing = t_out is None
-            trial.decide(BRAKE if standing else FAST)
+        after(point, t_out)
+
+
+def _human_alone(trial: Trial, enter: float, leave: float) -> Passage:
+    """The human's passage with the AV standing at its start (it BRAKEs until the human is
+    through), then the AV goes FAST so that the trial ends."""
+    standing = [True]
+    trial.decide(BRAKE)
+
+    def after(point: str | None, t_out: float | None) -> None:
+        if point is not None or (standing[0] and t_out is not None):
+            standing[0] = t_out is None
+            trial.decide(BRAKE if standing[0] else FAST)
+
+    return _passage(trial, "human", enter, leave, lambda: None, after)
 
 
 def _av_alone(trial: Trial, action: int, enter: float, leave: float, seed: int) -> Passage:
     """The AV's passage holding `action` from the start, the human parked until it is done."""
     trial.reset(np.random.default_rng([seed, 10**6]), "happy", new_participant=True)
-    t_in = t_out = None
     park, go = DriverCommand.forward(0.0), DriverCommand.forward(trial.spec.slow_speed)
     trial.decide(action)
-    while True:
-        point = trial.advance(go if trial.snap.av_done else park)
-        snap = trial.snap
-        if t_in is None and snap.av_pos >= enter:
-            t_in = snap.time
-        if t_out is None and (snap.av_pos >= leave or snap.av_done):
-            t_out = snap.time
-        if point == "end":
-            return Passage(t_in, t_out)
+
+    def after(point: str | None, _t_out: float | None) -> None:
         if point is not None:
             trial.decide(action)
+
+    return _passage(trial, "av", enter, leave, lambda: go if trial.snap.av_done else park,
+                    after)
 
 
 def _crash_possible(trial: Trial, seed: int) -> float:
@@ -333,7 +343,15 @@ def calibrate(targets: Targets, *, progress: Callable[[int, float], None] | None
     highs = np.array([targets.free[k][1] for k in targets.free])
     u0 = (np.array([start[k] for k in targets.free]) - lows) / (highs - lows)
 
+    seen: dict[tuple[float, ...], tuple[float, Any]] = {}
+
     def cost(values: dict[str, float]) -> tuple[float, Any]:
+        key = tuple(values[k] for k in targets.free)
+        if key not in seen:  # the start is checked first, then searched from: simulate once
+            seen[key] = _cost(values)
+        return seen[key]
+
+    def _cost(values: dict[str, float]) -> tuple[float, Any]:
         cand = apply(base_table, base_params, values)
         try:
             spec = spec_from_table(spec_path, cand.table)
