@@ -73,3 +73,15 @@ def write_spec(folder: Path, net: Path, av: str, human: str, extra: str = "",
     spec = folder / f"{name}.toml"
     spec.write_text(f'net = "{net.name}"\n{extra}\n[av]\nroute = {av}\n[human]\nroute = {human}\n')
     return spec
+
+
+def small_run(root: Path, participants: int) -> Path:
+    """A finished 4-trial-per-participant run in `root/run`, made as a user would."""
+    from moodcross.cli import main
+
+    (root / "small.toml").write_text(f"participants = {participants}\nblocks = 2\n"
+                                     "trials_per_block = 2\nexplore_blocks = 1\n")
+    out = root / "run"
+    assert main(["run", "--config", str(root / "small.toml"), "--out", str(out), "--quiet",
+                 "--no-report", "--workers", "1"]) == 0
+    return out

@@ -15,18 +15,12 @@ import sumolib
 
 from moodcross.cli import main
 from moodcross.resim import run_spec
-
-SMALL = "participants = 2\nblocks = 2\ntrials_per_block = 2\nexplore_blocks = 1\n"
+from tests.conftest import small_run
 
 
 @pytest.fixture(scope="module")
 def run(tmp_path_factory) -> Path:
-    root = tmp_path_factory.mktemp("export")
-    (root / "small.toml").write_text(SMALL)
-    out = root / "run"
-    assert main(["run", "--config", str(root / "small.toml"), "--out", str(out), "--quiet",
-                 "--no-report", "--workers", "1"]) == 0
-    return out
+    return small_run(tmp_path_factory.mktemp("export"), participants=2)
 
 
 def _rows(path: Path) -> list[dict[str, str]]:

@@ -14,18 +14,12 @@ import pytest
 from PIL import Image
 
 from moodcross.cli import main
-
-SMALL = "participants = 1\nblocks = 2\ntrials_per_block = 2\nexplore_blocks = 1\n"
+from tests.conftest import small_run
 
 
 @pytest.fixture(scope="module")
 def run(tmp_path_factory) -> Path:
-    root = tmp_path_factory.mktemp("view")
-    (root / "small.toml").write_text(SMALL)
-    out = root / "run"
-    assert main(["run", "--config", str(root / "small.toml"), "--out", str(out), "--quiet",
-                 "--no-report", "--workers", "1"]) == 0
-    return out
+    return small_run(tmp_path_factory.mktemp("view"), participants=1)
 
 
 def test_without_a_display_it_says_what_is_missing(run, tmp_path):
