@@ -43,7 +43,7 @@ class MoodParams:
 
     # -- the population of participants (between-person spread) --
     cruise_share_mean: float = param(
-        0.854,
+        0.842,
         unit="x limit",
         low=0.1,
         high=0.96,
@@ -53,7 +53,7 @@ class MoodParams:
         0.072, unit="x limit", low=0, high=0.3, doc="between-participant sd of the cruise share"
     )
     accel_mean: float = param(
-        3.606, unit="m/s^2", low=0.3, high=6, doc="mean rate at which a driver raises its speed"
+        3.6746, unit="m/s^2", low=0.3, high=6, doc="mean rate at which a driver raises its speed"
     )
     accel_sd: float = param(0.3, unit="m/s^2", low=0, high=3, doc="sd of the acceleration")
     gap_mean: float = param(
@@ -65,7 +65,7 @@ class MoodParams:
     )
     gap_sd: float = param(0.5, unit="s", low=0, high=5, doc="sd of the accepted gap")
     hesitation_mean: float = param(
-        1.157,
+        1.1985,
         unit="s",
         low=0,
         high=10,

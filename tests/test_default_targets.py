@@ -32,13 +32,12 @@ def test_the_default_records_where_it_came_from(measured) -> None:
                                             "sad_minus_happy_speed", "crash_possible"}
 
 
-def test_the_default_meets_the_targets_its_calibration_met(measured) -> None:
+def test_the_default_meets_every_target(measured) -> None:
     achieved, calibration = measured
-    targets = {t.name: t for t in load_targets(ROOT / "moodcross" / "paper_targets.toml")
-               .targets}
-    for name, value in calibration["achieved"].items():
-        if in_band(value, targets[name].band):  # met by the calibration: met here too
-            assert in_band(achieved[name], targets[name].band), (name, achieved[name])
-    # the session length, met or not, is what the calibration found
-    assert achieved["session_minutes"] == pytest.approx(
-        calibration["achieved"]["session_minutes"], abs=0.01)
+    targets = load_targets(ROOT / "moodcross" / "paper_targets.toml").targets
+    assert {t.name for t in targets} == set(calibration["achieved"])
+    for target in targets:
+        assert in_band(achieved[target.name], target.band), (target.name, achieved[target.name])
+        # what the calibration recorded is what this world gives on the same sample
+        assert achieved[target.name] == pytest.approx(calibration["achieved"][target.name],
+                                                      abs=0.01)
