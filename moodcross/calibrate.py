@@ -336,6 +336,9 @@ def calibrate(targets: Targets, *, progress: Callable[[int, float], None] | None
     if base_table.get("routes"):
         base_table["routes"] = str((spec_path.parent / str(base_table["routes"])).resolve())
     base_table.pop("calibration", None)
+    # the trial-limit rule is the simulation's, not the world's: moodcross 0.1's (kept by
+    # crossing-v1 so its runs reproduce) does not pass to a world calibrated today
+    base_table.pop("limit_brake_waits", None)
     base_spec = spec_from_table(spec_path, base_table)
     base_params: dict[str, Any] = dict(targets.fixed)
     start = start_values(targets, base_spec, base_params)

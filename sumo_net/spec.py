@@ -172,9 +172,8 @@ class NetworkSpec:
         return "\n".join(rows)
 
 
-_TOP_KEYS = {"net", "routes", "step_length", "max_trial_time", "timeout_penalty", "fast_speed",
-             "slow_speed",
-             "av", "human", "calibration"}
+_TOP_KEYS = {"net", "routes", "step_length", "max_trial_time", "limit_brake_waits",
+             "timeout_penalty", "fast_speed", "slow_speed", "av", "human", "calibration"}
 _VEHICLE_KEYS = {f.name for f in fields(VehicleSpec)}
 
 
@@ -356,7 +355,9 @@ def _build(path: Path, raw: Mapping[str, Any],
         av_length=drive[0], human_length=drive[1], slow=slow, fast=fast,
         av_accel=av.accel, av_decel=av.decel, human_limit=min(min(human_path.speeds),
                                                               human.max_speed),
-        human_accel=human.accel)
+        human_accel=human.accel, brake_waits=int(_number(
+            where, raw, "limit_brake_waits", timing.BRAKE_WAITS_IN_LIMIT, low=0, high=100,
+            whole=True)))
     if "max_trial_time" not in raw and derived > 3600.0:
         raise NetworkError(f"{where}: the routes need a trial limit of {derived:g} s (derived "
                            "from their lengths at the slowest speeds), above 3600 s: set "
@@ -397,8 +398,10 @@ def _refuse_unknown(where: str, raw: Mapping[str, Any], known: set[str], prefix:
 
 
 def _number(where: str, raw: Mapping[str, Any], key: str, default: float, *, low: float,
-            high: float, prefix: str = "") -> float:
+            high: float, prefix: str = "", whole: bool = False) -> float:
     value = raw.get(key, default)
+    if whole and (isinstance(value, bool) or not isinstance(value, int)):
+        raise NetworkError(f"{where}: '{prefix}{key}' must be a whole number (got {value!r})")
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise NetworkError(f"{where}: '{prefix}{key}' must be a number (got {value!r})")
     if not low <= value <= high or math.isnan(value):

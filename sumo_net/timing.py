@@ -5,7 +5,7 @@ able to stop the AV before it enters the other car's path (in the paper's game a
 wait at the intersection). So the point is placed where a BRAKE from FAST, the fastest the AV
 can be going, still stops its front `BRAKE_MARGIN` before the conflict zone; the stop line when
 that is earlier. The trial time limit is long enough that both cars finish at the slowest
-speeds the study uses, with two BRAKE waits on the way.
+speeds the study uses, with as many BRAKE waits on the way as random exploration needs.
 
 All positions are arc lengths along the AV's route (m), as in `sumo_net.spec`.
 """
@@ -20,7 +20,12 @@ BRAKE_MARGIN = 1.0  # m between the AV's front after a BRAKE and the conflict zo
 # the `mood` driver draws within 3 sd under sad music (0.34 of the limit, docs/drivers.md),
 # so a trial limit that lets a car finish at it lets every plausible driver finish.
 SLOWEST_LIMIT_SHARE = 0.3
-BRAKE_WAITS_IN_LIMIT = 2
+# The paper's trials had no time limit, so the simulation's must not cut its protocol short:
+# a randomly exploring AV BRAKEs at a third of its decisions and decides again after each
+# wait, so at three decision points it BRAKEs more than 9 times in fewer than 1 trial in 1000
+# (`exploration_brake_tail`). moodcross 0.1 allowed 2 (spec key `limit_brake_waits`), which
+# on a short crossing timed out ~2% of exploration trials.
+BRAKE_WAITS_IN_LIMIT = 9
 
 
 def zone_entry(conflict: float, other_lane_width: float, crossing_angle: float) -> float:
@@ -59,14 +64,23 @@ def intersection_point(zone: float, stopline: float, fast: float, decel: float,
     return min(stopline, zone - BRAKE_MARGIN - brake_reach(fast, decel, step))
 
 
+def exploration_brake_tail(waits: int, *, points: int = 3, p_brake: float = 1.0 / 3.0) -> float:
+    """P(more than `waits` BRAKEs in one trial) for an AV choosing uniformly at random at each
+    of `points` decision points and again after every BRAKE (a negative binomial count)."""
+    go = 1.0 - p_brake
+    within = sum(math.comb(k + points - 1, k) * p_brake**k * go**points
+                 for k in range(waits + 1))
+    return max(0.0, 1.0 - within)
+
+
 def derived_max_trial_time(*, av_length: float, human_length: float, slow: float, fast: float,
                            av_accel: float, av_decel: float, human_limit: float,
-                           human_accel: float) -> float:
+                           human_accel: float, brake_waits: int = BRAKE_WAITS_IN_LIMIT) -> float:
     """A trial limit (s, whole seconds) within which both cars finish: the AV at SLOW, the
     human at `SLOWEST_LIMIT_SHARE` of its route's lowest speed limit, each from a standstill,
-    plus two BRAKE waits (the longest wait, and stopping from and regaining FAST)."""
+    plus `brake_waits` BRAKE waits (the longest wait, and stopping from and regaining FAST)."""
     human_slow = SLOWEST_LIMIT_SHARE * human_limit
     av_drive = av_length / slow + slow / (2.0 * av_accel)
     human_drive = human_length / human_slow + human_slow / (2.0 * human_accel)
     wait = BRAKE_WAIT[1] + fast / av_decel + fast / av_accel
-    return float(math.ceil(max(av_drive, human_drive) + BRAKE_WAITS_IN_LIMIT * wait))
+    return float(math.ceil(max(av_drive, human_drive) + brake_waits * wait))

@@ -30,7 +30,7 @@ def test_start_and_finish_set_the_drive(tmp_path) -> None:
     assert s.decision_positions[0] == 60.0
     whole = load_network("crossing-v1")
     assert whole.av.depart_arc == whole.av.length  # no start: one car length in, as before
-    assert s.derived_max_trial_time < whole.derived_max_trial_time
+    assert s.derived_max_trial_time < load_network(spec(tmp_path, "", "")).derived_max_trial_time
     assert "departs at -41.6 m, done at +18.4 m" in s.describe()
 
 

@@ -16,6 +16,7 @@ from drivers.mood import make_mood_driver
 from moodcross.cli import _attach_route_values, build_parser
 from sumo_net import timing
 from sumo_net.env import CrossingEnv
+from sumo_net.errors import NetworkError
 from sumo_net.spec import NetworkSpec, load_network
 from sumo_net.world import World
 from tests import nets
@@ -269,3 +270,45 @@ def test_the_timeout_warning_names_the_car_that_was_unfinished() -> None:
     assert both is not None and "50.0% of trials ended with the AV and 2.0% with the human " \
         "car still driving" in both
     assert "the AV's actions" in both and "the driver is slower" in both
+
+
+def test_the_limit_allows_the_brake_waits_random_exploration_needs() -> None:
+    # 9 waits: random exploration brakes more often in under 1 trial in 1000, 8 would not do
+    assert timing.exploration_brake_tail(timing.BRAKE_WAITS_IN_LIMIT) < 1e-3
+    assert timing.exploration_brake_tail(timing.BRAKE_WAITS_IN_LIMIT - 1) >= 1e-3
+    assert timing.exploration_brake_tail(0) == pytest.approx(1 - (2 / 3) ** 3)
+
+
+def test_an_av_braking_that_often_still_finishes_on_the_default(tmp_path: Path) -> None:
+    from sumo_net.trial import BRAKE as AV_BRAKE
+    from sumo_net.trial import SLOW, Trial
+
+    spec = load_network()
+    trial = Trial(spec, "mood", {})
+    try:
+        trial.reset(np.random.default_rng(3), "sad", new_participant=True)
+        point, decisions = "start", 0
+        while point != "end":
+            decisions += 1  # a BRAKE at every decision until the allowed waits are used up
+            _, point = trial.step(AV_BRAKE if decisions <= timing.BRAKE_WAITS_IN_LIMIT else SLOW)
+        summary = trial.summary()
+        assert decisions == timing.BRAKE_WAITS_IN_LIMIT + 3
+        assert summary["av_time"] is not None and not summary["av_timed_out"]
+    finally:
+        trial.close()
+
+
+def test_the_spec_sets_how_many_brake_waits_the_limit_allows(tmp_path: Path) -> None:
+    net = Path(load_network().net_file)
+    base = f'net = "{net}"\n[av]\nroute = ["W2C", "C2E"]\n[human]\nroute = ["S2C", "C2N"]\n'
+    limits = {}
+    for waits in (0, 2, 9):
+        path = tmp_path / f"w{waits}.toml"
+        path.write_text(f"limit_brake_waits = {waits}\n" + base)
+        limits[waits] = load_network(path).derived_max_trial_time
+    assert limits[0] < limits[2] < limits[9]
+    assert load_network("crossing-v1").derived_max_trial_time == 59.0  # moodcross 0.1's rule
+    path = tmp_path / "bad.toml"
+    path.write_text("limit_brake_waits = 2.5\n" + base)
+    with pytest.raises(NetworkError, match="'limit_brake_waits' must be a whole number"):
+        load_network(path)
