@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -39,6 +39,21 @@ from drivers.traits import (
 )
 
 _FORWARD = CommandKind.FORWARD
+
+
+class Wish(NamedTuple):
+    """What the driver would like to do at one step (part 1 of `MoodDriver.act`)."""
+
+    go: bool
+    """Go before the AV (else yield)."""
+    av_in_path: bool
+    """The AV's front is in the driver's path: it cannot go, however long it has waited."""
+    av_near: bool
+    """The AV is within `near_distance` of the conflict point: starting off hesitates."""
+
+
+# the eight wishes made once: `act` runs every step and allocates nothing but its command
+_WISHES = tuple(Wish(bool(k & 4), bool(k & 2), bool(k & 1)) for k in range(8))
 
 
 class MoodDriver:
@@ -107,34 +122,43 @@ class MoodDriver:
     # ---------------------------------------------------------------- the step
     def act(self, view: DriverView) -> DriverCommand:
         if view.speed_limit != self._limit:
-            # a person's speed is relative to the road's: the same share on every lane
-            self._limit = view.speed_limit
-            self._cruise = max(MIN_CRUISE, self._share * self._limit)
-            self._cruise_cmd = DriverCommand(_FORWARD, self._cruise)
-        p = self.params
-        t = view.time
-        dt = view.dt
-        x = view.own_distance
-        v = view.own_speed
-        clear = view.clear_distance
-        if x >= clear:  # through the conflict zone: just drive
-            return self._ramp(v, dt, self._cruise)
+            self.see_speed_limit(view.speed_limit)
+        if view.own_distance >= view.clear_distance:  # through the conflict zone: just drive
+            return self._ramp(view.own_speed, view.dt, self._cruise)
+        stopped = self.note_standstill(view)
+        wish = self.wish(view)
+        go = self.decide(view.time, wish, stopped)
+        return self.drive(view, go, stopped, wish.av_in_path)
 
-        speed = v if v > 0.0 else -v
-        stopped = speed < p.stopped_speed
+    # The parts of a step, in the order `act` calls them; each reads and updates the driver's
+    # own state, so a test can drive one part on its own (after `see_speed_limit`).
+    def see_speed_limit(self, limit: float) -> None:
+        """Set the cruise speed for a lane with this speed limit (m/s)."""
+        # a person's speed is relative to the road's: the same share on every lane
+        self._limit = limit
+        self._cruise = max(MIN_CRUISE, self._share * limit)
+        self._cruise_cmd = DriverCommand(_FORWARD, self._cruise)
+
+    def note_standstill(self, view: DriverView) -> bool:
+        """Whether the car stands still; remembers since when (the waits count from then)."""
+        v = view.own_speed
+        stopped = (v if v > 0.0 else -v) < self.params.stopped_speed
         if stopped:
             if self._stopped_since < 0.0:
-                self._stopped_since = t
+                self._stopped_since = view.time
         else:
             self._stopped_since = -1.0
+        return stopped
 
+    def wish(self, view: DriverView) -> Wish:
+        """1. What the driver would like to do now: go before the AV, or yield."""
+        p = self.params
+        x = view.own_distance
+        v = view.own_speed
         vo = view.other_speed
         prev = self._prev_other_speed
         self._prev_other_speed = vo
         margin = p.path_margin
-        own_gap = -x - margin  # own front to the AV's path
-
-        # -- 1. what would I like to do?
         av_in_path = False
         near = False
         if view.other_crossed or view.other_finished:
@@ -149,18 +173,18 @@ class MoodDriver:
             elif vo <= p.stopped_speed:
                 want = True
             else:
-                decel_o = (prev - vo) / dt if prev >= 0.0 else 0.0
+                decel_o = (prev - vo) / view.dt if prev >= 0.0 else 0.0
                 if decel_o > p.brake_cue and vo * vo < 2.0 * decel_o * d_o:
                     want = True  # braking to a stop before my path
                 else:
-                    t_me = self._time_to(clear - x, v)
+                    t_me = self._time_to(view.clear_distance - x, v)
                     if self._committed:
                         # keep going unless the AV looms (judged exactly then), a crash is
                         # certain, and a hard stop before the AV's path still works
                         want = not (
                             d_o < vo * p.alarm_time
                             and d_o < vo * t_me
-                            and v * v < 2.0 * p.hard_decel * own_gap
+                            and v * v < 2.0 * p.hard_decel * (-x - margin)
                         )
                     else:
                         ref = p.speed_reference
@@ -170,11 +194,15 @@ class MoodDriver:
             not want
             and not av_in_path
             and self._stopped_since >= 0.0
-            and t - self._stopped_since >= p.max_wait
+            and view.time - self._stopped_since >= p.max_wait
         ):
             want = True  # waited long enough: go, unless the AV stands in the way
+        return _WISHES[4 * want + 2 * av_in_path + near]
 
-        # -- 2. act on a changed decision only after the reaction delay (and hesitation)
+    def decide(self, t: float, wish: Wish, stopped: bool) -> bool:
+        """2. The decision acted on: a changed wish only after the reaction delay (plus the
+        hesitation when it means starting off with the AV near)."""
+        want = wish.go
         go = self._go
         if go is None:
             go = self._go = want
@@ -185,7 +213,7 @@ class MoodDriver:
                 self._pending_since = t
             hold = self._delay
             since = self._pending_since
-            if want and stopped and near:
+            if want and stopped and wish.av_near:
                 hold += self._hes
                 if self._stopped_since > since:
                     since = self._stopped_since
@@ -195,8 +223,15 @@ class MoodDriver:
                     self._committed = False
         else:
             self._pending = want
+        return go
 
-        # -- 3. drive
+    def drive(self, view: DriverView, go: bool, stopped: bool, av_in_path: bool
+              ) -> DriverCommand:
+        """3. The command for the decision: finish backing up, go (committing once it can no
+        longer stop comfortably), or yield."""
+        p = self.params
+        x = view.own_distance
+        v = view.own_speed
         stopline = view.stopline_distance
         if self._backing:
             if go or x <= stopline or self._backup_from - x >= p.backup_distance:
@@ -209,22 +244,30 @@ class MoodDriver:
                 room = stopline - p.stop_standoff - x
                 if x > stopline or v * v >= 2.0 * p.comfort_decel * room:
                     self._committed = True
-            return self._ramp(v, dt, self._cruise)
+            return self._ramp(v, view.dt, self._cruise)
+        return self._yield(view, stopped, av_in_path)
 
-        # yielding
+    # ---------------------------------------------------------------- helpers
+    def _yield(self, view: DriverView, stopped: bool, av_in_path: bool) -> DriverCommand:
+        """Brake to stand just before the stop line; drive through if that is no longer
+        possible; back up if stopped past the line while the AV comes."""
         if av_in_path:
             return BRAKE
-        if not stopped and v * v > 2.0 * p.hard_decel * own_gap:
+        p = self.params
+        x = view.own_distance
+        v = view.own_speed
+        stopline = view.stopline_distance
+        if not stopped and v * v > 2.0 * p.hard_decel * (-x - p.path_margin):
             # cannot stop before the AV's path any more: drive through
             self._go = self._pending = self._committed = True
-            return self._ramp(v, dt, self._cruise)
+            return self._ramp(v, view.dt, self._cruise)
         if (
             stopped
             and not self._backed_up
             and x > stopline + 0.5
             and not (view.other_crossed or view.other_finished)
-            and vo > p.stopped_speed
-            and t - self._stopped_since >= self._delay
+            and view.other_speed > p.stopped_speed
+            and view.time - self._stopped_since >= self._delay
         ):
             self._backing = True
             self._backup_from = x
@@ -235,9 +278,8 @@ class MoodDriver:
         target = math.sqrt(2.0 * p.comfort_decel * room)
         if target < p.stopped_speed:
             return BRAKE
-        return self._ramp(v, dt, target if target < self._cruise else self._cruise)
+        return self._ramp(v, view.dt, target if target < self._cruise else self._cruise)
 
-    # ---------------------------------------------------------------- helpers
     def _ramp(self, v: float, dt: float, target: float) -> DriverCommand:
         """Raise the speed towards `target` at the driver's own acceleration."""
         s = (v if v > 0.0 else 0.0) + self._accel * dt

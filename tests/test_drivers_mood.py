@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from drivers.base import BRAKE, CommandKind, DriverView, Mood
-from drivers.mood import MoodDriver, make_mood_driver
+from drivers.mood import MoodDriver, Wish, make_mood_driver
 from drivers.testing import Crossing, ScriptedAV, run_trial
 from drivers.traits import MoodParams, Traits, draw_traits, shift
 
@@ -210,3 +210,111 @@ def test_free_road_completes_the_route_and_sad_is_slower():
         m: run_trial(d, m, np.random.default_rng(3), ScriptedAV("B"), c).human_time for m in Mood
     }
     assert times[Mood.SAD] > times[Mood.HAPPY] + 1.5
+
+
+# -- the parts of a step, one at a time (MoodDriver.act calls them in this order) -----------
+
+def started(**changes) -> MoodDriver:
+    d = person(**changes)
+    d.reset(mood=Mood.HAPPY, rng=np.random.default_rng(0))
+    d.see_speed_limit(LIMIT)
+    return d
+
+
+def test_wish_goes_behind_a_crossed_stopped_or_far_av_and_never_into_one_in_its_path():
+    d = started(sensitivity=0.0)
+    assert d.wish(view(x=-20.0, v=8.0, xo=10.0, vo=14.0, crossed=True)) == Wish(True, False,
+                                                                                 False)
+    # the AV's front 1 m before the conflict point is within the 2 m path margin
+    assert d.wish(view(x=-20.0, v=8.0, xo=-1.0, vo=5.0)) == Wish(False, True, True)
+    assert d.wish(view(x=-20.0, v=8.0, xo=-15.0, vo=0.0)) == Wish(True, False, True)
+    assert d.wish(view(x=-20.0, v=8.0, xo=-300.0, vo=14.0)) == Wish(True, False, False)
+    # 23 m at a perceived 9.1 m/s is 2.5 s; the driver needs 2.4 s to clear, plus its gap
+    assert d.wish(view(x=-20.0, v=8.0, xo=-25.0, vo=14.0)) == Wish(False, False, True)
+
+
+def test_wish_goes_when_the_av_brakes_to_a_stop_before_its_path():
+    d = started(sensitivity=0.0)
+    assert not d.wish(view(t=0.0, x=-20.0, v=8.0, xo=-30.0, vo=14.0)).go
+    assert not d.wish(view(t=0.1, x=-19.2, v=8.0, xo=-28.6, vo=13.9)).go  # 1 m/s^2: no cue
+    assert d.wish(view(t=0.2, x=-18.4, v=8.0, xo=-27.2, vo=13.4)).go  # 5 m/s^2: stops in time
+
+
+def test_wish_of_a_committed_driver_goes_on_unless_the_av_looms():
+    fresh, committed = started(sensitivity=0.0), started(sensitivity=0.0)
+    # 10 m before the conflict point at 12 m/s it cannot stop comfortably before its line
+    committed.drive(view(x=-10.0, v=12.0, xo=-60.0, vo=10.0), True, False, False)
+    coming = view(x=-10.0, v=5.0, xo=-30.0, vo=10.0)
+    assert not fresh.wish(coming).go and committed.wish(coming).go
+    assert not committed.wish(view(t=0.1, x=-10.0, v=5.0, xo=-10.0, vo=10.0)).go  # it looms
+
+
+def test_standstill_counts_the_wait_after_which_the_driver_goes_anyway():
+    d = started()
+    hovering = {"x": -8.0, "v": 0.0, "xo": -10.0, "vo": 5.0}  # an AV that never arrives
+    assert d.note_standstill(view(t=0.0, **hovering))
+    assert not d.note_standstill(view(t=5.0, x=-8.0, v=1.0, xo=-10.0, vo=5.0))
+    assert d.note_standstill(view(t=6.0, **{**hovering, "v": -0.2}))  # barely reversing
+    assert not d.wish(view(t=15.9, **hovering)).go, "the wait starts again at t = 6 s"
+    assert d.wish(view(t=16.0, **hovering)) == Wish(True, False, True)
+    assert not d.wish(view(t=30.0, x=-8.0, v=0.0, xo=-1.0, vo=0.5)).go, "not into the AV"
+
+
+def test_decide_takes_the_first_wish_at_once_and_a_changed_one_after_the_reaction_delay():
+    d = started(reaction_delay=0.7)
+    stay, go = Wish(False, False, False), Wish(True, False, False)
+    assert d.decide(0.0, stay, False) is False
+    assert [d.decide(round(0.1 * k, 9), go, False) for k in range(1, 9)] == [False] * 7 + [True]
+    d = started(reaction_delay=0.7)
+    d.decide(0.0, stay, False)
+    d.decide(0.1, go, False)
+    d.decide(0.3, stay, False)  # changed its mind back: the delay starts again at t = 0.5
+    assert not d.decide(0.5, go, False) and not d.decide(1.1, go, False)
+    assert d.decide(1.2, go, False)
+
+
+def test_decide_adds_the_hesitation_to_start_off_with_the_av_near():
+    d = started(reaction_delay=0.5, hesitation=2.0)
+    d.note_standstill(view(t=0.0, x=-8.0))
+    d.decide(0.0, Wish(False, False, True), True)
+    near = Wish(True, False, True)
+    went = next(t for t in (round(0.1 * k, 9) for k in range(1, 100)) if d.decide(t, near, True))
+    assert went == pytest.approx(0.1 + 0.5 + d.trial.hesitation, abs=0.1 + 1e-9)
+    far = started(reaction_delay=0.5, hesitation=2.0)
+    far.decide(0.0, Wish(False, False, False), True)
+    assert not far.decide(0.1, Wish(True, False, False), True)
+    assert not far.decide(0.5, Wish(True, False, False), True)
+    assert far.decide(0.6, Wish(True, False, False), True), "the AV far: no hesitation"
+
+
+def test_drive_ramps_up_to_go_and_slows_to_stand_before_the_line_to_yield():
+    d = started(accel=2.3)
+    cmd = d.drive(view(x=-50.0, v=5.0), True, False, False)
+    assert cmd.kind is CommandKind.FORWARD and cmd.speed == pytest.approx(5.23)
+    assert d.drive(view(x=-20.0, v=8.0, xo=-2.0), False, False, True) is BRAKE  # AV in path
+    # 12 m of room to stop 1 m before the line (-7 m) at 3 m/s^2: at most 8.49 m/s
+    cmd = d.drive(view(x=-20.0, v=9.0), False, False, False)
+    assert cmd.kind is CommandKind.FORWARD and cmd.speed == pytest.approx(72**0.5)
+    assert d.drive(view(x=-8.01, v=0.5), False, False, False) is BRAKE  # as good as there
+    assert d.drive(view(x=-7.9, v=0.5), False, False, False) is BRAKE  # past where it stands
+
+
+def test_drive_goes_through_once_it_cannot_stop_before_the_avs_path():
+    d = started(reaction_delay=0.7)
+    assert d.decide(0.0, Wish(False, False, True), False) is False
+    cmd = d.drive(view(x=-5.0, v=10.0), False, False, False)  # 3 m to the path at 10 m/s
+    assert cmd.kind is CommandKind.FORWARD and cmd.speed > 10.0
+    assert d.decide(0.1, Wish(False, False, True), False), "now it goes, at once"
+
+
+def test_drive_backs_up_to_its_line_once_after_stopping_past_it():
+    d = started(reaction_delay=0.5)
+    stopped_past = {"x": -5.0, "v": 0.0, "xo": -40.0, "vo": 8.0}
+    d.note_standstill(view(t=0.0, **stopped_past))
+    assert d.drive(view(t=0.4, **stopped_past), False, True, False) is BRAKE, "not noticed yet"
+    assert d.drive(view(t=0.5, **stopped_past), False, True, False).kind is CommandKind.REVERSE
+    assert d.drive(view(t=0.6, x=-6.0, v=-1.0, xo=-35.0, vo=8.0), False, False,
+                   False).kind is CommandKind.REVERSE
+    # at its line: it stops backing, and not again
+    assert d.drive(view(t=2.0, x=-7.0, v=0.0, xo=-25.0, vo=8.0), False, True, False) is BRAKE
+    assert d.drive(view(t=3.0, x=-7.0, v=0.0, xo=-20.0, vo=8.0), False, True, False) is BRAKE
