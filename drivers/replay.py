@@ -66,15 +66,37 @@ def _command(speed: float) -> DriverCommand:
 def read_recording(path: Path) -> Recording:
     """Parse and check a replay CSV; `DriverError` names the file and line of a problem."""
     path = Path(path)
+    rows = _data_rows(path, _read_text(path))
+    column, ti, vi = _header(path, *rows[0])
+    times: list[float] = []
+    values: list[float] = []
+    lines: list[int] = []
+    for line, row in rows[1:]:
+        t = _cell(path, line, row, ti, "time")
+        value = _cell(path, line, row, vi, column)
+        _check_step(path, line, column, times, values, t, value)
+        times.append(t)
+        values.append(value)
+        lines.append(line)
+    if len(times) < 2:
+        raise DriverError(f"replay file {path}: needs at least 2 data rows (got {len(times)})")
+    return Recording(path, tuple(times), tuple(values), column, tuple(lines))
+
+
+def _read_text(path: Path) -> str:
     problem = file_problem(path, DATA_LIMIT)
     if problem:
         raise DriverError(f"replay file {path}: cannot be read (it {problem})")
     try:
-        text = path.read_text(encoding="utf-8-sig")  # "-sig": a BOM (Excel) is no header
+        return path.read_text(encoding="utf-8-sig")  # "-sig": a BOM (Excel) is no header
     except FileNotFoundError:
         raise DriverError(f"replay file {path}: not found") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise DriverError(f"replay file {path}: cannot be read ({exc})") from None
+
+
+def _data_rows(path: Path, text: str) -> list[tuple[int, list[str]]]:
+    """(line number, cells) of the header and each row; blank and `#` lines skipped."""
     rows = [
         (n, r)
         for n, r in enumerate(csv.reader(text.splitlines()), start=1)
@@ -85,58 +107,58 @@ def read_recording(path: Path) -> Recording:
             f"replay file {path}: empty; expected a header 'time,position' "
             f"or 'time,speed' and one row per step"
         )
-    header_line, header = rows[0]
+    return rows
+
+
+def _header(path: Path, line: int, header: list[str]) -> tuple[str, int, int]:
+    """The value column ('position' if given, else 'speed') and the time's and its index."""
     names = [h.strip().lower() for h in header]
     if "time" not in names or not ({"position", "speed"} & set(names)):
         missing = "'time'" if "time" not in names else "'position' or 'speed'"
         # the file's own text is not echoed: it may be any file, given by mistake
         raise DriverError(
-            f"{path}:{header_line}: not a replay file: its header has no column {missing} "
+            f"{path}:{line}: not a replay file: its header has no column {missing} "
             f"(expected a header 'time,position' or 'time,speed')"
         )
     column = "position" if "position" in names else "speed"
-    ti, vi = names.index("time"), names.index(column)
-    times: list[float] = []
-    values: list[float] = []
-    lines: list[int] = []
-    for line, row in rows[1:]:
-        cells = []
-        for i, name in ((ti, "time"), (vi, column)):
-            if i >= len(row) or not row[i].strip():
-                raise DriverError(f"{path}:{line}: missing value in column {name!r}")
-            try:
-                value = float(row[i])
-            except ValueError:
-                raise DriverError(
-                    f"{path}:{line}: column {name!r} is not a number ({row[i].strip()[:20]!r})"
-                ) from None
-            if not math.isfinite(value):
-                raise DriverError(f"{path}:{line}: column {name!r} is not finite "
-                                  f"({row[i].strip()[:20]!r})")
-            limit = MAX_SPEED if name == "speed" else MAX_VALUE
-            if abs(value) > limit:
-                raise DriverError(f"{path}:{line}: column {name!r} is out of range ({value:g};"
-                                  f" allowed -{limit:g} to {limit:g})")
-            cells.append(value)
-        t, value = cells
-        if not times and abs(t) > DT_TOLERANCE:
-            raise DriverError(f"{path}:{line}: the first row's time is {t:g} s; a replay "
-                              "starts at time 0 (the trial's first step)")
-        if times and t <= times[-1]:
-            raise DriverError(
-                f"{path}:{line}: time {t:g} s is not after the previous row's "
-                f"{times[-1]:g} s; times must increase"
-            )
-        if times and column == "position" and abs(value - values[-1]) > MAX_SPEED * (
-                t - times[-1]):
-            raise DriverError(f"{path}:{line}: position jumps {value - values[-1]:g} m in "
-                              f"{t - times[-1]:g} s, faster than {MAX_SPEED:g} m/s")
-        times.append(t)
-        values.append(value)
-        lines.append(line)
-    if len(times) < 2:
-        raise DriverError(f"replay file {path}: needs at least 2 data rows (got {len(times)})")
-    return Recording(path, tuple(times), tuple(values), column, tuple(lines))
+    return column, names.index("time"), names.index(column)
+
+
+def _cell(path: Path, line: int, row: list[str], i: int, name: str) -> float:
+    """Column `name` (at index `i`) of a row: a finite number within its range."""
+    if i >= len(row) or not row[i].strip():
+        raise DriverError(f"{path}:{line}: missing value in column {name!r}")
+    try:
+        value = float(row[i])
+    except ValueError:
+        raise DriverError(
+            f"{path}:{line}: column {name!r} is not a number ({row[i].strip()[:20]!r})"
+        ) from None
+    if not math.isfinite(value):
+        raise DriverError(f"{path}:{line}: column {name!r} is not finite "
+                          f"({row[i].strip()[:20]!r})")
+    limit = MAX_SPEED if name == "speed" else MAX_VALUE
+    if abs(value) > limit:
+        raise DriverError(f"{path}:{line}: column {name!r} is out of range ({value:g};"
+                          f" allowed -{limit:g} to {limit:g})")
+    return value
+
+
+def _check_step(path: Path, line: int, column: str, times: list[float], values: list[float],
+                t: float, value: float) -> None:
+    """A row after the rows read so far: starts at 0, later in time, no impossible jump."""
+    if not times and abs(t) > DT_TOLERANCE:
+        raise DriverError(f"{path}:{line}: the first row's time is {t:g} s; a replay "
+                          "starts at time 0 (the trial's first step)")
+    if times and t <= times[-1]:
+        raise DriverError(
+            f"{path}:{line}: time {t:g} s is not after the previous row's "
+            f"{times[-1]:g} s; times must increase"
+        )
+    if times and column == "position" and abs(value - values[-1]) > MAX_SPEED * (
+            t - times[-1]):
+        raise DriverError(f"{path}:{line}: position jumps {value - values[-1]:g} m in "
+                          f"{t - times[-1]:g} s, faster than {MAX_SPEED:g} m/s")
 
 
 class ReplayDriver:

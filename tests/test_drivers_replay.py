@@ -98,6 +98,11 @@ def test_after_the_data_it_brakes_if_the_last_speed_was_zero(tmp_path):
         ("time,pos\n0,0\n0.1,1\n", ":1:", "has no column 'position' or 'speed'"),
         ("time,speed\n0,0\n0.1,1\n0.1,2\n", ":4:", "time 0.1 s is not after the previous row's"),
         ("time,speed\n0,0\n", "", "needs at least 2 data rows (got 1)"),
+        ("time,position\n0,0\n0.1,nan\n", ":3:", "column 'position' is not finite ('nan')"),
+        ("time,speed\n0,0\n0.1,500\n", ":3:", "column 'speed' is out of range (500;"),
+        ("time,position\n5,0\n5.1,1\n", ":2:", "the first row's time is 5 s"),
+        ("time,position\n0,0\n0.1,50\n", ":3:", "position jumps 50 m in 0.1 s"),
+        ("# made by hand\n\ntime,speed\n0\n", ":4:", "missing value in column 'speed'"),
         ("", "", "empty"),
     ],
 )
