@@ -135,9 +135,16 @@ def cmd_drivers(args: argparse.Namespace) -> int:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    from moodcross.run_input import check_study, settings_from_cli
+
+    # every mistake in the flags, the config, the network or the driver fails here, before
+    # torch's import (seconds) is paid for
+    config, settings = settings_from_cli(args)
+    spec = check_study(config, settings)
+    _preload(args)
     from moodcross.runner import run_from_cli
 
-    return run_from_cli(args)
+    return run_from_cli(config, settings, spec, report=not args.no_report)
 
 
 def cmd_report(args: argparse.Namespace) -> int:
@@ -405,7 +412,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 # What each command imports first, with Ctrl-C held back: an interrupt inside torch's import
 # (C++ calling back into Python) aborts the interpreter with a screen of frames instead of
-# a KeyboardInterrupt; held back, it arrives as one once the import is done.
+# a KeyboardInterrupt; held back, it arrives as one once the import is done. A command in
+# _CHECKS_FIRST checks its input first and preloads itself.
+_CHECKS_FIRST = {"run"}
 _PRELOAD = {"run": ("moodcross.runner", "moodcross.analysis.report"),
             "sweep": ("moodcross.sweep", "moodcross.runner", "moodcross.analysis.compare"),
             "play": ("moodcross.runner",), "report": ("moodcross.analysis.report",),
@@ -430,7 +439,8 @@ def _main(given: Sequence[str] | None) -> int:
     argv = _attach_route_values(sys.argv[1:] if given is None else given)
     args = build_parser().parse_args(argv)
     args.argv = ["moodcross", *(sys.argv[1:] if given is None else given)]
-    _preload(args)
+    if args.command not in _CHECKS_FIRST:
+        _preload(args)
     try:
         return int(args.func(args))
     except Exception as exc:

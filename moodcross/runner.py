@@ -27,27 +27,16 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 from moodcross import rundir
-from moodcross.config import (
-    ConfigError,
-    RunSettings,
-    StudyConfig,
-    apply_overrides,
-    load_config,
-    looks_like_path,
-    resolve_driver_paths,
-    with_params_file,
-)
+from moodcross.config import RunSettings, StudyConfig, looks_like_path
 from moodcross.errors import MoodcrossError
 from moodcross.progress import Progress
 from moodcross.records import is_done, merge_parts
+from moodcross.run_input import check_study
 from moodcross.session import study_network
 from moodcross.stopping import RunInterrupted, StopSignals
 from moodcross.workers import counts, run_processes, run_ray, start_ray
 from sumo_net.spec import NetworkSpec
 
-MAX_TRIALS = 1_000_000  # a study's recorded trials (participants x blocks x trials_per_block)
-LARGE_TRIALS = 50_000  # above this, the run says up front how long it will take
-SECONDS_PER_TRIAL = 0.011  # one worker, default settings (docs/design.md, bench_study)
 _PACKAGES = ("moodcross", "eclipse-sumo", "libsumo", "sumolib", "torch", "numpy", "gymnasium",
              "pandas", "scipy", "statsmodels", "matplotlib", "tqdm")
 
@@ -115,31 +104,17 @@ def input_files(config: StudyConfig) -> list[tuple[str, Path]]:
     return files
 
 
-def _check_size(config: StudyConfig, settings: RunSettings) -> None:
-    trials = config.participants * (config.blocks * config.trials_per_block
-                                    + config.warmup_trials)
-    workers = settings.worker_count() if settings.backend == "process" else 1
-    hours = trials * SECONDS_PER_TRIAL / min(workers, config.participants) / 3600
-    if trials > MAX_TRIALS:
-        raise ConfigError(f"the study has {trials:,} trials (participants x (blocks x "
-                          f"trials_per_block + warmup_trials)), more than the limit of "
-                          f"{MAX_TRIALS:,} (about {hours:.0f} h on {workers} worker(s))")
-    if trials > LARGE_TRIALS and not settings.quiet:
-        print(f"moodcross: {trials:,} trials: about {hours:.1f} h on {workers} worker(s)",
-              file=sys.stderr)
-
-
 def run_study(config: StudyConfig, settings: RunSettings, *, report: bool = False,
-              progress: Callable[[int], None] | None = None) -> Path:
+              progress: Callable[[int], None] | None = None,
+              checked: NetworkSpec | None = None) -> Path:
     """Run (or resume) the study; return the run directory with its final tables (and its
     report, if asked). Everything is checked before the run directory is touched.
-    `progress`, if given, replaces the run's own progress output (see `Progress`)."""
-    spec = study_network(config)  # a bad network fails here, in one line, before any worker
-    for warning in spec.warnings:
-        print(f"moodcross: warning: {spec.name}: {warning}", file=sys.stderr)
-    _validate_driver(config, spec.step_length)
+    `progress`, if given, replaces the run's own progress output (see `Progress`).
+    `checked`: what `check_study` returned for this config and settings (the command line
+    checks before it imports torch); None checks here."""
+    # a bad network or driver fails here, in one line, before any worker
+    spec = checked if checked is not None else check_study(config, settings)
     inputs = rundir.hash_inputs(input_files(config))
-    _check_size(config, settings)
     # Ray joined (in seconds, or one line) before the run directory is touched
     ray_started = settings.backend == "ray" and start_ray(settings)
     out = settings.out if settings.out is not None else default_out(config)
@@ -309,90 +284,17 @@ def _write_report(run_dir: Path, end) -> None:
         raise
 
 
-def _validate_driver(config: StudyConfig, step_length: float) -> None:
-    import numpy as np
-
-    from drivers.registry import make_driver
-
-    driver = make_driver(config.driver.name, dict(config.driver.params),
-                         np.random.default_rng(0))
-    check_step = getattr(driver, "check_step", None)  # e.g. a replay recorded at another step
-    if callable(check_step):
-        check_step(step_length)
-
-
 def _stamp(t: float) -> str:
     return datetime.fromtimestamp(t, tz=UTC).isoformat(timespec="seconds")
 
 
 # -- the command line ------------------------------------------------------------------------
 
-def settings_from_cli(args) -> tuple[StudyConfig, RunSettings]:
-    """The configuration the flags ask for: the --config file (or, resuming without one,
-    the run directory's recorded config.toml; else the defaults) with the flags on top."""
-    if args.out is not None and not args.out.strip():
-        raise ConfigError("--out must name a folder (got an empty string)")
-    if args.resume and args.out is None:
-        raise ConfigError("--resume needs --out RUN_DIR, the run directory to continue")
-    if args.workers is not None and not 1 <= args.workers <= 1024:
-        raise ConfigError(f"--workers must be in [1, 1024] (got {args.workers})")
-    recorded = Path(args.out) / "config.toml" if args.out else None
-    if args.config:
-        config = load_config(args.config)
-    elif args.resume and recorded is not None and recorded.is_file():
-        config = load_config(recorded)
-    else:
-        config = StudyConfig()
-    if getattr(args, "driver_params", None):
-        config = with_params_file(config, Path(args.driver_params), Path.cwd())
-    params: dict[str, str] = {}
-    for item in args.driver_param:
-        key, sep, value = item.partition("=")
-        if not sep or not key.strip():
-            raise ConfigError(f"--driver-param must be KEY=VALUE (got {item!r})")
-        params[key.strip()] = value.strip()
-    driver = args.driver or config.driver.name
-    # a relative file (e.g. a replay CSV) means the same file from any working directory;
-    # only parameters the driver declares as paths are paths
-    params = resolve_driver_paths(driver, params, Path.cwd())
-    from moodcross.cli import network_overrides
-
-    net = args.net
-    if net is not None and looks_like_path(net):
-        net = str(Path(net).expanduser().absolute())
-    config = apply_overrides(config, participants=args.participants, seed=args.seed,
-                             network_spec=net, **network_overrides(args),
-                             driver_name=args.driver,
-                             driver_params=params or None)
-    if args.resume:
-        _check_resumed_code(config.driver.name, args.driver, Path(args.out))
-    settings = RunSettings(workers=args.workers if args.workers is not None else 0,
-                           backend=args.backend or "process", ray_address=args.ray_address,
-                           out=Path(args.out) if args.out else None, resume=args.resume,
-                           force=args.force, quiet=args.quiet,
-                           config_file=Path(args.config) if args.config else None,
-                           command=tuple(getattr(args, "argv", None) or sys.argv))
-    return config, settings
-
-
-def _check_resumed_code(driver: str, named: str | None, out: Path) -> None:
-    """A resume imports the recorded driver's module and runs it: code that is not an
-    installed plugin runs only if the command line names it again (a run directory received
-    from someone else must not run their code unasked)."""
-    from importlib.metadata import entry_points
-
-    if ":" not in driver or named == driver:
-        return
-    if driver in {ep.value.replace(" ", "") for ep in entry_points(group="moodcross.drivers")}:
-        return
-    raise ConfigError(f"{out}: its configuration names the driver {driver!r}, code that is not "
-                      "an installed driver plugin; --resume imports and runs it only if you "
-                      f"name it again: add --driver {driver} (resume only runs you trust)")
-
-
-def run_from_cli(args) -> int:
-    config, settings = settings_from_cli(args)
-    run_dir = run_study(config, settings, report=not args.no_report)
+def run_from_cli(config: StudyConfig, settings: RunSettings, checked: NetworkSpec, *,
+                 report: bool) -> int:
+    """`moodcross run` once its input is checked (moodcross.run_input): the study, then its
+    summary table."""
+    run_dir = run_study(config, settings, report=report, checked=checked)
     if not settings.quiet:
         import pandas as pd
 
@@ -400,6 +302,6 @@ def run_from_cli(args) -> int:
 
         print(f"\nrun directory: {run_dir}")
         print(summary_table(pd.read_csv(run_dir / "trials.csv")))
-        if not args.no_report:
+        if report:
             print(f"report: {run_dir / 'report' / 'report.md'}")
     return 0

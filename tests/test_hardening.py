@@ -19,7 +19,7 @@ import pytest
 
 from drivers.base import CommandKind, DriverCommand, NonFiniteCommand
 from moodcross.cli import build_parser, main
-from moodcross.runner import settings_from_cli
+from moodcross.run_input import settings_from_cli
 from sumo_net.world import additional_xml
 
 SMALL = "participants = 2\nblocks = 4\ntrials_per_block = 1\nexplore_blocks = 2\nseed = 5\n"

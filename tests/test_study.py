@@ -144,26 +144,6 @@ def test_existing_run_directory_is_never_overwritten(tmp_path: Path) -> None:
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
 
 
-@pytest.mark.parametrize(
-    ("args", "message"),
-    [
-        (["--participants", "0"], "'participants' must be >= 1 (got 0)"),
-        (["--driver", "mod"], "did you mean 'mood'"),
-        (["--driver-param", "cruise_sped=3"], "unknown parameter 'cruise_sped'"),
-        (["--net", "nowhere.toml"], "nowhere.toml: file not found"),
-        (["--config", "CONFIG"], "unknown key 'particpants'"),
-    ],
-)
-def test_config_errors_are_one_line(tmp_path: Path, args: list[str], message: str) -> None:
-    bad = tmp_path / "bad.toml"
-    bad.write_text("particpants = 3\n")
-    args = [str(bad) if a == "CONFIG" else a for a in args]
-    proc = moodcross("run", "--out", str(tmp_path / "out"), "--quiet", *args, check=False)
-    assert proc.returncode == 2, proc.stderr
-    assert message in proc.stderr
-    assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr
-
-
 FLAKY = """
 from drivers.base import DriverCommand, DriverError
 

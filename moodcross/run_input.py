@@ -1,0 +1,160 @@
+"""What `moodcross run` is asked to do, checked before anything heavy is imported: the flags
+read as a configuration and run settings (`settings_from_cli`), then the study's network,
+driver and size (`check_study`). Neither imports torch or libsumo, so every mistake a user
+can make in the flags, the config file, the network or the driver fails in a fraction of a
+second instead of after torch's import."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from moodcross.config import (
+    ConfigError,
+    RunSettings,
+    StudyConfig,
+    apply_overrides,
+    load_config,
+    looks_like_path,
+    resolve_driver_paths,
+    with_params_file,
+)
+
+if TYPE_CHECKING:
+    from sumo_net.spec import NetworkSpec
+
+MAX_TRIALS = 1_000_000  # a study's recorded trials (participants x blocks x trials_per_block)
+LARGE_TRIALS = 50_000  # above this, the run says up front how long it will take
+SECONDS_PER_TRIAL = 0.011  # one worker, default settings (docs/design.md, bench_study)
+
+
+# -- the flags -------------------------------------------------------------------------------
+
+def settings_from_cli(args: argparse.Namespace) -> tuple[StudyConfig, RunSettings]:
+    """The configuration the flags ask for: the --config file (or, resuming without one,
+    the run directory's recorded config.toml; else the defaults) with the flags on top."""
+    _check_run_flags(args)
+    config = _base_config(args)
+    params = _driver_params(args, config)
+    from moodcross.cli import network_overrides
+
+    net = args.net
+    if net is not None and looks_like_path(net):
+        net = str(Path(net).expanduser().absolute())
+    config = apply_overrides(config, participants=args.participants, seed=args.seed,
+                             network_spec=net, **network_overrides(args),
+                             driver_name=args.driver,
+                             driver_params=params or None)
+    if args.resume:
+        _check_resumed_code(config.driver.name, args.driver, Path(args.out))
+    return config, _run_settings(args)
+
+
+def _check_run_flags(args: argparse.Namespace) -> None:
+    if args.out is not None and not args.out.strip():
+        raise ConfigError("--out must name a folder (got an empty string)")
+    if args.resume and args.out is None:
+        raise ConfigError("--resume needs --out RUN_DIR, the run directory to continue")
+    if args.workers is not None and not 1 <= args.workers <= 1024:
+        raise ConfigError(f"--workers must be in [1, 1024] (got {args.workers})")
+
+
+def _base_config(args: argparse.Namespace) -> StudyConfig:
+    """The configuration under the flags, with the --driver-params file applied."""
+    recorded = Path(args.out) / "config.toml" if args.out else None
+    if args.config:
+        config = load_config(args.config)
+    elif args.resume and recorded is not None and recorded.is_file():
+        config = load_config(recorded)
+    else:
+        config = StudyConfig()
+    if getattr(args, "driver_params", None):
+        config = with_params_file(config, Path(args.driver_params), Path.cwd())
+    return config
+
+
+def _driver_params(args: argparse.Namespace, config: StudyConfig) -> dict[str, str]:
+    """The --driver-param KEY=VALUE flags, a path parameter resolved against the working
+    folder."""
+    params: dict[str, str] = {}
+    for item in args.driver_param:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise ConfigError(f"--driver-param must be KEY=VALUE (got {item!r})")
+        params[key.strip()] = value.strip()
+    driver = args.driver or config.driver.name
+    # a relative file (e.g. a replay CSV) means the same file from any working directory;
+    # only parameters the driver declares as paths are paths
+    return resolve_driver_paths(driver, params, Path.cwd())
+
+
+def _check_resumed_code(driver: str, named: str | None, out: Path) -> None:
+    """A resume imports the recorded driver's module and runs it: code that is not an
+    installed plugin runs only if the command line names it again (a run directory received
+    from someone else must not run their code unasked)."""
+    from importlib.metadata import entry_points
+
+    if ":" not in driver or named == driver:
+        return
+    if driver in {ep.value.replace(" ", "") for ep in entry_points(group="moodcross.drivers")}:
+        return
+    raise ConfigError(f"{out}: its configuration names the driver {driver!r}, code that is not "
+                      "an installed driver plugin; --resume imports and runs it only if you "
+                      f"name it again: add --driver {driver} (resume only runs you trust)")
+
+
+def _run_settings(args: argparse.Namespace) -> RunSettings:
+    return RunSettings(workers=args.workers if args.workers is not None else 0,
+                       backend=args.backend or "process", ray_address=args.ray_address,
+                       out=Path(args.out) if args.out else None, resume=args.resume,
+                       force=args.force, quiet=args.quiet,
+                       config_file=Path(args.config) if args.config else None,
+                       command=tuple(getattr(args, "argv", None) or sys.argv))
+
+
+# -- the study -------------------------------------------------------------------------------
+
+def check_study(config: StudyConfig, settings: RunSettings) -> NetworkSpec:
+    """The study's network, loaded and checked; raises the package's error (one line) if the
+    network does not load, the driver cannot be made with its parameters, or the study is
+    too large. The network's warnings and a large study's duration go to stderr."""
+    from sumo_net.spec import load_network  # on use: sumo_net loads gymnasium and numpy
+
+    net = config.network  # as moodcross.session.study_network loads it
+    spec = load_network(net.spec, av_route=net.av_route or None,
+                        human_route=net.human_route or None, junction=net.junction or None)
+    for warning in spec.warnings:
+        print(f"moodcross: warning: {spec.name}: {warning}", file=sys.stderr)
+    validate_driver(config, spec.step_length)
+    check_size(config, settings)
+    return spec
+
+
+def validate_driver(config: StudyConfig, step_length: float) -> None:
+    """Make the driver once (its name and parameters checked) and let it check the step."""
+    import numpy as np
+
+    from drivers.registry import make_driver
+
+    driver = make_driver(config.driver.name, dict(config.driver.params),
+                         np.random.default_rng(0))
+    check_step = getattr(driver, "check_step", None)  # e.g. a replay recorded at another step
+    if callable(check_step):
+        check_step(step_length)
+
+
+def check_size(config: StudyConfig, settings: RunSettings) -> None:
+    """Refuse a study above MAX_TRIALS; above LARGE_TRIALS say how long it will take."""
+    trials = config.participants * (config.blocks * config.trials_per_block
+                                    + config.warmup_trials)
+    workers = settings.worker_count() if settings.backend == "process" else 1
+    hours = trials * SECONDS_PER_TRIAL / min(workers, config.participants) / 3600
+    if trials > MAX_TRIALS:
+        raise ConfigError(f"the study has {trials:,} trials (participants x (blocks x "
+                          f"trials_per_block + warmup_trials)), more than the limit of "
+                          f"{MAX_TRIALS:,} (about {hours:.0f} h on {workers} worker(s))")
+    if trials > LARGE_TRIALS and not settings.quiet:
+        print(f"moodcross: {trials:,} trials: about {hours:.1f} h on {workers} worker(s)",
+              file=sys.stderr)
