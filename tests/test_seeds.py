@@ -8,7 +8,10 @@ import numpy as np
 import pytest
 
 from moodcross import seeds
-from moodcross.seeds import int_seed, seed_sequence, stream, study_int_seed, study_stream
+from moodcross.config import StudyConfig
+from moodcross.protocol import participant_schedule
+from moodcross.seeds import int_seed, seed_sequence, stream, study_stream
+from moodcross.session import run_participant
 
 
 def draws(root: int, participant: int, purpose: str, *extra: int) -> list[int]:
@@ -22,26 +25,59 @@ def test_purpose_table_is_fixed() -> None:
     assert seeds.STUDY_PURPOSES == {"subsample": 100}
 
 
+SMALL = StudyConfig(seed=5, blocks=2, trials_per_block=2, explore_blocks=1, warmup_trials=1)
+
+
+class Rows:
+    def write_trial(self, trial_row, decision_rows) -> None:  # type: ignore[no-untyped-def]
+        pass
+
+
+def test_the_study_draws_exactly_the_pinned_streams(monkeypatch) -> None:
+    """A participant's session on real SUMO asks moodcross.seeds for its traits, its
+    learners' start and one seed per trial (warm-up included), keyed as test_pinned_values
+    pins them; a stream drawn anywhere else would be outside what the pins protect."""
+    drawn: list[tuple[int, int, str, tuple[int, ...]]] = []
+    real = seeds.int_seed
+
+    def recorded(root: int, participant: int, purpose: str, *extra: int) -> int:
+        drawn.append((root, participant, purpose, extra))
+        return real(root, participant, purpose, *extra)
+
+    monkeypatch.setattr(seeds, "int_seed", recorded)
+    run_participant(SMALL, 3, Rows())
+    trials = [plan.seed_key for plan in participant_schedule(SMALL, 3)]
+    assert trials == [(0, 0), (1,), (2,), (3,), (4,)]
+    assert sorted(drawn) == sorted([(5, 3, "agent-init", ()), (5, 3, "driver-traits", ())]
+                                   + [(5, 3, "env", key) for key in trials])
+
+
 def test_pinned_values() -> None:
-    # SeedSequence and PCG64 are stable across numpy releases; a change here means the
-    # keying changed and earlier runs can no longer be reproduced
-    assert int_seed(0, 3, "sumo", 1) == 1407008267
+    # the keys the study draws (test above); SeedSequence is stable across numpy releases,
+    # so a change here means the keying changed and earlier runs can no longer be reproduced
+    assert int_seed(0, 0, "driver-traits") == 2044266242
+    assert int_seed(0, 3, "driver-traits") == 1188727675
+    assert int_seed(0, 3, "agent-init") == 1533841864
     assert int_seed(12345, 0, "agent-init") == 1098498759
-    assert int(stream(0, 3, "driver-traits").bit_generator.random_raw()) == 4905799053226695993
-    assert study_int_seed(0, "subsample", 0) == 764343033
+    assert int_seed(0, 3, "env", 1) == 2016735365  # recorded trial 1
+    assert int_seed(0, 3, "env", 192) == 2133109474  # the paper's last trial
+    assert int_seed(0, 3, "env", 0, 1) == 1602079813  # warm-up trial -1
 
 
-def test_participant_stream_does_not_depend_on_the_others() -> None:
-    alone = draws(5, 3, "driver-noise", 17)
+def test_participant_seeds_do_not_depend_on_the_others() -> None:
+    alone = int_seed(5, 3, "env", 17)
+    alone_stream = draws(5, 3, "driver-noise", 17)
     # computed among 22 participants, in a shuffled order, after other purposes were used
     order = list(range(22))
     np.random.default_rng(0).shuffle(order)
-    among = {}
+    among, among_stream = {}, {}
     for p in order:
+        int_seed(5, p, "driver-traits")
         draws(5, p, "driver-traits")
-        among[p] = draws(5, p, "driver-noise", 17)
-    assert among[3] == alone
-    assert draws(5, 3, "driver-noise", 17) == alone  # a fresh generator every call
+        among[p] = int_seed(5, p, "env", 17)
+        among_stream[p] = draws(5, p, "driver-noise", 17)
+    assert among[3] == alone and among_stream[3] == alone_stream
+    assert draws(5, 3, "driver-noise", 17) == alone_stream  # a fresh generator every call
 
 
 def test_different_keys_differ() -> None:
@@ -67,11 +103,9 @@ def test_int_seed_is_31_bit() -> None:
     assert max(values) > 2**30  # uses the whole range, not a truncated one
 
 
-def test_seed_sequence_matches_stream() -> None:
-    sequence = seed_sequence(2, 1, "replay", 4)
-    assert sequence.spawn_key == (1, seeds.PURPOSES["replay"], 4)
-    expected = np.random.default_rng(sequence).integers(0, 2**62, size=4).tolist()
-    assert expected == draws(2, 1, "replay", 4)
+def test_seed_sequence_keys_participant_purpose_and_extra() -> None:
+    assert seed_sequence(2, 1, "replay", 4).spawn_key == (1, seeds.PURPOSES["replay"], 4)
+    assert seed_sequence(2, 1, "replay", 4).entropy == 2
 
 
 @pytest.mark.parametrize(("call", "message"), [
