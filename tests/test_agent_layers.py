@@ -6,6 +6,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 FORBIDDEN = ("sumo_net", "drivers", "moodcross", "libsumo", "traci", "sumolib", "gymnasium")
 
@@ -21,6 +23,7 @@ def test_av_agent_imports_nothing_of_the_project_and_leaves_threads_alone() -> N
     assert not loaded & set(FORBIDDEN), loaded & set(FORBIDDEN)
 
 
+@pytest.mark.slow
 def test_benchmark_quick_run_prints_the_json_last(tmp_path) -> None:
     out = subprocess.run([sys.executable, str(ROOT / "scripts" / "bench_agent.py"), "--quick"],
                          capture_output=True, text=True, check=True, cwd=tmp_path).stdout

@@ -51,12 +51,14 @@ def pairs() -> list[LearnerPair]:
         torch.set_num_threads(before)
 
 
+@pytest.mark.slow
 def test_aware_model_learns_the_music_dependent_policy(pairs) -> None:
     best = np.array([[BEST[0], BEST[1]]] * DECISIONS)
     accuracy = [np.mean(policy(pair, "aware") == best) for pair in pairs]
     assert np.mean(accuracy) >= 0.85 and min(accuracy) >= 2 / 3, accuracy
 
 
+@pytest.mark.slow
 def test_unaware_model_cannot_and_both_beat_random(pairs) -> None:
     for pair in pairs:
         costs = {}

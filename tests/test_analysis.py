@@ -321,6 +321,7 @@ def test_robustness_whole_set_and_single_participant():
     assert one["reproduced"] is None and one["runs"] == []
 
 
+@pytest.mark.slow
 def test_planted_effects_found_in_synthetic_study(planted_run):
     stats = analysis.analyse(load_run(planted_run))
     assert stats["phase_tests"]["unaware_vs_aware"]["welch_t"]["detail"]["difference"] > 0
@@ -331,6 +332,7 @@ def test_planted_effects_found_in_synthetic_study(planted_run):
     assert stats["run"]["decisions_model_differs_from_phase"] == 0
 
 
+@pytest.mark.slow
 def test_null_effects_give_no_model_difference(tmp_path):
     run = load_run(
         write_synthetic_run(tmp_path / "null", participants=8, seed=5, effects=SynthEffects.none())

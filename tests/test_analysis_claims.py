@@ -72,12 +72,14 @@ def test_planted_effects_reproduce_every_claim(planted):
     assert participant_verdicts(planted) == expected
 
 
+@pytest.mark.slow
 def test_no_difference_at_points_1_2_reproduces_claim_7(tmp_path):
     fx = SynthEffects(fast_shift=0.0)
     stats = _stats(tmp_path / "same", participants=8, seed=3, effects=fx)
     assert verdicts(stats)[7] == participant_verdicts(stats)[7] == REPRODUCED
 
 
+@pytest.mark.slow
 def test_null_effects_do_not_reproduce_model_claims(tmp_path):
     v = verdicts(_stats(tmp_path / "null", participants=8, seed=2, effects=SynthEffects.none()))
     assert v[1] == v[2] == v[3] == v[4] == NOT_REPRODUCED
@@ -85,6 +87,7 @@ def test_null_effects_do_not_reproduce_model_claims(tmp_path):
     # (claim 6 with equal crash rates fails 5% of the time by construction; not asserted)
 
 
+@pytest.mark.slow
 def test_reckless_aware_model_fails_claim_6(tmp_path):
     fx = SynthEffects(crash_aware=0.15)
     assert (
@@ -142,6 +145,7 @@ def _constant_exploitation(run_dir: Path, unaware: str, aware: str) -> dict:
     return analyse(load_run(run_dir))
 
 
+@pytest.mark.slow
 def test_equal_constant_models_do_not_reproduce_claim1(tmp_path):
     """A deterministic policy can give every trial the same time: equal means are a failed
     claim, not an untestable one."""
@@ -152,6 +156,7 @@ def test_equal_constant_models_do_not_reproduce_claim1(tmp_path):
     assert verdicts(stats)[1] == NOT_REPRODUCED
 
 
+@pytest.mark.slow
 def test_constant_but_ordered_models_are_not_testable(tmp_path):
     stats = _constant_exploitation(
         write_synthetic_run(tmp_path / "c", participants=2, seed=1), "13.5", "13.0"

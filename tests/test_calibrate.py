@@ -97,6 +97,7 @@ def test_the_quantities_follow_the_world(tmp_path) -> None:
     assert again == near  # common random numbers: the same sample every time
 
 
+@pytest.mark.slow
 def test_calibration_recovers_a_known_world_and_writes_files_run_takes(tmp_path, capsys) -> None:
     truth = measure(load_network(spec_file(tmp_path, 55.0, "truth.toml")), "mood", {},
                     load_targets(targets_file(tmp_path, spec_file(tmp_path, 55.0),

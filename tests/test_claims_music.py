@@ -49,6 +49,7 @@ def both(stats: dict, claim: int) -> tuple[str, str]:
     return c["verdict_participant"], c["verdict"]
 
 
+@pytest.mark.slow
 def test_nine_claims_with_quotes_figures_and_thresholds(runs):
     rows = runs["planted"]["claims"]
     assert [c["id"] for c in rows] == list(range(1, 10))
@@ -59,6 +60,7 @@ def test_nine_claims_with_quotes_figures_and_thresholds(runs):
         assert c["paper"] and c["rule"] and c["rule_participant"]
 
 
+@pytest.mark.slow
 def test_planted_effects_reproduce_claims_8_and_9_and_hold_under_each_music(runs):
     s = runs["planted"]
     for claim in (1, 2, 4, 8):
@@ -67,6 +69,7 @@ def test_planted_effects_reproduce_claims_8_and_9_and_hold_under_each_music(runs
     assert both(s, 9) == (REPRODUCED, REPRODUCED)
 
 
+@pytest.mark.slow
 def test_a_reversal_under_happy_music_is_not_reproduced_and_says_so(runs):
     s = runs["reversed"]
     for claim in (1, 2, 3):
@@ -84,6 +87,7 @@ def test_a_reversal_under_happy_music_is_not_reproduced_and_says_so(runs):
     assert both(s, 8) == (NOT_REPRODUCED, NOT_REPRODUCED)
 
 
+@pytest.mark.slow
 def test_the_report_prints_the_per_music_verdict(runs, tmp_path):
     out = write_report_files(runs["reversed"], tmp_path / "report")
     text = (out / "report.md").read_text()
@@ -93,20 +97,24 @@ def test_the_report_prints_the_per_music_verdict(runs, tmp_path):
         "paper's method (trials pooled)")
 
 
+@pytest.mark.slow
 def test_null_models_do_not_reproduce_claim_8(runs):
     assert both(runs["none"], 8) == (NOT_REPRODUCED, NOT_REPRODUCED)
 
 
+@pytest.mark.slow
 def test_crashy_exploration_does_not_reproduce_claim_9(runs):
     assert both(runs["crashy"], 9) == (NOT_REPRODUCED, NOT_REPRODUCED)
     assert "Holm" in row(runs["crashy"], 9)["observed"]
 
 
+@pytest.mark.slow
 def test_claims_are_recomputed_the_same_from_the_statistics(runs):
     s = runs["planted"]
     assert claims(s) == s["claims"]
 
 
+@pytest.mark.slow
 def test_claim2_per_music_tests_use_the_fig4_threshold(runs):
     s = copy.deepcopy(runs["planted"])
     s["mood_tests"]["happy"]["welch_t"]["p_value"] = 0.011
@@ -115,6 +123,7 @@ def test_claim2_per_music_tests_use_the_fig4_threshold(runs):
     assert next(c for c in claims(s) if c["id"] == 2)["verdict"] == REPRODUCED
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("over", "verdict"), [(1, REPRODUCED), (2, NOT_REPRODUCED)])
 def test_claim5_counts_participants_so_one_cannot_carry_it(runs, over, verdict):
     s = copy.deepcopy(runs["planted"])
@@ -124,6 +133,7 @@ def test_claim5_counts_participants_so_one_cannot_carry_it(runs, over, verdict):
     assert early_brake_allowed(12) == 1 and early_brake_allowed(22) == 2
 
 
+@pytest.mark.slow
 def test_claim7_is_decided_on_holm_adjusted_p(runs):
     s = copy.deepcopy(runs["none"])
     early = s["participant_level"]["actions"]["early_points"]

@@ -23,6 +23,7 @@ def runs(tmp_path_factory) -> list[Path]:
             for n in (4, 6)]
 
 
+@pytest.mark.slow
 def test_an_axis_is_shown_once_and_the_verdicts_start_with_the_participant_level(runs):
     axes, rows = compare_rows(runs)
     assert axes == ["participants"]
@@ -35,6 +36,7 @@ def test_an_axis_is_shown_once_and_the_verdicts_start_with_the_participant_level
     assert rows[0]["human_time_effect_s"] is not None
 
 
+@pytest.mark.slow
 def test_compare_prints_its_table_and_writes_the_files(runs, tmp_path):
     out = tmp_path / "cmp"
     proc = subprocess.run([sys.executable, "-m", "moodcross.cli", "compare", *map(str, runs),
@@ -50,6 +52,7 @@ def test_compare_prints_its_table_and_writes_the_files(runs, tmp_path):
     assert verdicts in lines[1]
 
 
+@pytest.mark.slow
 def test_the_legend_of_a_sweep_plot_covers_no_error_bar(runs):
     axes, rows = compare_rows(runs)
     rows = [r | {"seed": s} for r in rows for s in (0, 1)]  # a second axis: a legend

@@ -24,6 +24,7 @@ def measured() -> tuple[dict[str, float], dict]:
     return measure(load_network(), "mood", {}, small), recorded["calibration"]
 
 
+@pytest.mark.slow
 def test_the_default_records_where_it_came_from(measured) -> None:
     _, calibration = measured
     assert calibration["source"] == "calibration"
@@ -32,6 +33,7 @@ def test_the_default_records_where_it_came_from(measured) -> None:
                                             "sad_minus_happy_speed", "crash_possible"}
 
 
+@pytest.mark.slow
 def test_the_default_meets_every_target(measured) -> None:
     achieved, calibration = measured
     targets = load_targets(ROOT / "moodcross" / "paper_targets.toml").targets

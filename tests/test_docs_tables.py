@@ -49,6 +49,7 @@ def _table(text: str, name: str) -> str:
     return text.split(f"<!-- table:{name} -->\n")[1].split(f"\n<!-- /table:{name} -->")[0]
 
 
+@pytest.mark.slow
 def test_check_fails_naming_the_table_when_a_number_is_changed_by_hand(tmp_path, capsys):
     dt = docs_tables("defaults")
     docs, runs = copy_docs(tmp_path / "docs", dt), tmp_path / "runs"
@@ -71,6 +72,7 @@ def test_check_fails_naming_the_table_when_a_number_is_changed_by_hand(tmp_path,
     assert readme.read_text() == text
 
 
+@pytest.mark.slow
 def test_a_doc_without_the_markers_is_named(tmp_path):
     dt = docs_tables("defaults")
     docs, runs = copy_docs(tmp_path / "docs", dt), tmp_path / "runs"

@@ -49,6 +49,7 @@ def test_stable_baselines3_env_checker_passes() -> None:
     env.close()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("algo", ["PPO", "DQN"])
 def test_sb3_learns_with_an_eval_callback_on_a_second_env(algo: str, tmp_path) -> None:
     import stable_baselines3

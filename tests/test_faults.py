@@ -117,6 +117,7 @@ def test_ctrl_c_in_the_first_moments_is_one_line(tmp_path: Path, delay: float) -
     _ctrl_c(proc, out)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("moment", ["folder", "manifest", "parts"])
 def test_ctrl_c_as_the_run_directory_is_made_is_one_line(tmp_path: Path, moment: str) -> None:
     (tmp_path / "small.toml").write_text(SMALL)
@@ -185,6 +186,7 @@ def two_runs(tmp_path_factory: pytest.TempPathFactory) -> list[Path]:
             for seed in (1, 2)]
 
 
+@pytest.mark.slow
 def test_compare_out_never_deletes_a_file_it_did_not_write(two_runs: list[Path],
                                                             tmp_path: Path, capsys) -> None:
     out = tmp_path / "cmp"
@@ -215,6 +217,7 @@ def test_compare_out_never_deletes_a_file_it_did_not_write(two_runs: list[Path],
     assert snapshot(tmp_path) == before
 
 
+@pytest.mark.slow
 def test_compare_refuses_a_folder_it_did_not_make(two_runs: list[Path], tmp_path: Path) -> None:
     out = tmp_path / "mine"
     out.mkdir()
@@ -228,6 +231,7 @@ def test_compare_refuses_a_folder_it_did_not_make(two_runs: list[Path], tmp_path
     assert (empty / "comparison.md").is_file()
 
 
+@pytest.mark.slow
 def test_an_axis_key_with_separators_stays_in_the_figure_file_name(two_runs: list[Path],
                                                                      tmp_path: Path) -> None:
     runs = []

@@ -28,6 +28,7 @@ def recordings(tmp_path_factory) -> dict[str, Path]:
     return out
 
 
+@pytest.mark.slow
 def test_moments_by_music(recordings) -> None:
     got = moments(load_recording(recordings["known"]).trials)
     assert set(got) == {f"{m}_{mood}" for m in ("human_time", "human_speed", "human_first")
@@ -36,18 +37,21 @@ def test_moments_by_music(recordings) -> None:
     assert got["human_speed_sad"][0] < got["human_speed_happy"][0]
 
 
+@pytest.mark.slow
 def test_parameter_recovery_from_a_known_mood_driver(recordings) -> None:
     fit = fit_recording(load_recording(recordings["known"]), evaluations=40, seed=1)
     assert abs(fit.values["cruise_share_mean"] - 0.6) < 0.08, fit.values
     assert abs(fit.values["music_effect"] - 2.0) < 0.8, fit.values
 
 
+@pytest.mark.slow
 def test_a_mood_blind_recording_gives_a_music_effect_near_zero(recordings) -> None:
     fit = fit_recording(load_recording(recordings["blind"]), evaluations=40, seed=1)
     assert fit.values["music_effect"] < 0.5, fit.values
     assert abs(fit.values["cruise_share_mean"] - 0.6) < 0.08, fit.values
 
 
+@pytest.mark.slow
 def test_calibrate_from_writes_a_driver_file_run_takes(recordings, tmp_path, capsys) -> None:
     out = tmp_path / "fit"
     assert main(["calibrate", "--from", str(recordings["blind"]), "--out", str(out),

@@ -181,6 +181,7 @@ def test_a_deleted_checkpoint_is_regenerated_on_resume(tmp_path: Path, monkeypat
     assert (run / "checkpoints" / "p001.pt").stat().st_size == len(checkpoint)
 
 
+@pytest.mark.slow
 def test_killing_one_worker_fails_only_the_participants_that_ran(tmp_path: Path, monkeypatch,
                                                                  capsys) -> None:
     monkeypatch.chdir(tmp_path)
@@ -216,6 +217,7 @@ def _ppid(proc_dir: Path) -> int:
         return -1
 
 
+@pytest.mark.slow
 def test_manifest_and_plain_progress_of_a_run_with_its_report(tmp_path: Path, monkeypatch,
                                                               capsys) -> None:
     monkeypatch.chdir(tmp_path)

@@ -35,6 +35,7 @@ def test_sad_music_slows_and_happy_music_speeds_up() -> None:
     assert sad.accepted_gap > happy.accepted_gap and sad.hesitation > happy.hesitation
 
 
+@pytest.mark.slow
 def test_dial_zero_gives_the_mood_blind_tables_byte_for_byte(tmp_path: Path) -> None:
     config = tmp_path / "tiny.toml"
     config.write_text(TINY)
@@ -60,6 +61,7 @@ def test_the_dial_has_a_declared_range() -> None:
         make_mood_driver({"music_effect": -1}, np.random.default_rng(0))
 
 
+@pytest.mark.slow
 def test_a_tiny_dose_response_sweep_draws_its_figure(tmp_path: Path) -> None:
     import csv
 

@@ -55,6 +55,7 @@ def test_participant_power_known_answer():
     assert out["participants_needed_ceil"] == 34 and 0.5 < out["achieved_power"] < 0.7
 
 
+@pytest.mark.slow
 def test_planted_participant_level_effect_is_found(tmp_path):
     pl = _level(tmp_path / "run", participants=12, seed=4)
     gain = pl["completion"]["difference"]
@@ -68,6 +69,7 @@ def test_planted_participant_level_effect_is_found(tmp_path):
     assert pl["power"]["testable"] and pl["power"]["participants_needed_ceil"] < 12
 
 
+@pytest.mark.slow
 def test_effect_of_one_participant_fools_the_pooled_test_only(tmp_path):
     fx = SynthEffects(gain_happy_s=12.0, gain_sad_s=12.0, only_participant=3)
     run = load_run(write_synthetic_run(tmp_path / "run", participants=22, seed=1, effects=fx))
@@ -80,6 +82,7 @@ def test_effect_of_one_participant_fools_the_pooled_test_only(tmp_path):
     assert values[-1] > 8 and values[-2] < 3  # one participant carries it
 
 
+@pytest.mark.slow
 def test_identical_models_are_not_significant(tmp_path):
     pl = _level(tmp_path / "run", participants=12, seed=5, effects=SynthEffects.none())
     c = pl["completion"]
@@ -149,6 +152,7 @@ def test_mean_ci_of_one_value_has_no_interval():
                               "ci_high": None}
 
 
+@pytest.mark.slow
 def test_participant_rule_2_needs_the_per_participant_tests_beside_the_mixed_model(tmp_path):
     from moodcross.analysis.claims import claims
     from moodcross.analysis.study import analyse

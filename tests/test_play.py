@@ -96,6 +96,7 @@ def test_block_songs_alternate_moods_and_are_logged(study):
     assert all(t["train_s"] >= 0 and t["worst_step_s"] > 0 for t in log["trials"])
 
 
+@pytest.mark.slow
 def test_report_runs_on_the_study_directory(study):
     assert main(["report", str(study)]) == 0
     stats = json.loads((study / "report" / "stats.json").read_text())
@@ -142,6 +143,7 @@ def test_recorded_controls_replayed_reproduce_the_positions(study, no_world_left
         assert info["summary"]["human_time"] == pytest.approx(float(row["human_time"]))
 
 
+@pytest.mark.slow
 def test_second_participant_joins_and_a_recorded_one_is_refused(study, files, capsys):
     assert play(files, study, 0) == 2
     assert "participant 0 is already recorded" in capsys.readouterr().err
@@ -175,6 +177,7 @@ def test_a_study_in_use_by_another_session_is_refused(study, files, capsys):
     assert not (study / "parts" / "p003.trials.csv").exists()
 
 
+@pytest.mark.slow
 def test_esc_pauses_and_quitting_keeps_trials_then_resume_finishes(files, capsys):
     """Esc mid-session, then Q in the pause dialog; --resume finishes the session, and the
     tables equal an uninterrupted session's (scripted input, same seeds)."""
@@ -223,6 +226,7 @@ def test_esc_pauses_and_quitting_keeps_trials_then_resume_finishes(files, capsys
     assert (whole / "parts" / "p002.trials.csv").read_text().splitlines() == resumed
 
 
+@pytest.mark.slow
 def test_killed_session_keeps_finished_trials_and_resumes(files):
     study = files["root"] / "killed"
     part = study / "parts" / "p003.trials.csv"
@@ -245,6 +249,7 @@ def test_killed_session_keeps_finished_trials_and_resumes(files):
         "1", "2", "3", "4"]
 
 
+@pytest.mark.slow
 def test_sigterm_stops_at_once_keeps_trials_records_it_and_resumes(files):
     """A headless session under a CI timeout or a batch wrapper: SIGTERM stops it where it
     is (not the pause dialog, which waits for a key nobody presses), exit 143, and the
@@ -365,12 +370,11 @@ def test_music_folder_songs_by_name_order_and_one_line_errors(tmp_path, files, c
         player.close()
 
 
-def test_missing_pygame_gives_one_line_naming_the_extra(tmp_path):
-    code = ("import sys; sys.modules['pygame'] = None; from moodcross.cli import main; "
-            f"sys.exit(main(['play', '--study', {str(tmp_path / 's')!r}, '--participant', '0']))")
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
-    assert done.returncode == 2
-    assert done.stderr.count("\n") == 1 and "moodcross[play]" in done.stderr
+def test_missing_pygame_gives_one_line_naming_the_extra(tmp_path, monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "pygame", None)  # as if not installed: import fails
+    assert main(["play", "--study", str(tmp_path / "s"), "--participant", "0"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "moodcross[play]" in err
 
 
 def test_a_crash_shows_a_clear_message(files, tmp_path, no_world_left_open):

@@ -112,11 +112,13 @@ def test_report_md_shows_every_figure_and_the_numbers_of_stats_json(report_dir):
     assert "Welch" in markdown and "Mann-Whitney" in markdown and "Fisher" in markdown
 
 
+@pytest.mark.slow
 def test_report_is_deterministic(report_dir, tmp_path):
     again = write_report(report_dir.parent)
     assert (again / "stats.json").read_text() == (report_dir / "stats.json").read_text()
 
 
+@pytest.mark.slow
 def test_degenerate_run_reports_not_testable_instead_of_crashing(tmp_path):
     """Exploration only, every AV time identical: the report is still written."""
     run_dir = write_synthetic_run(
@@ -166,12 +168,14 @@ def full_study(tmp_path_factory) -> tuple[Path, float, str, float]:
     return run_dir, wall, modules, float(inner)
 
 
+@pytest.mark.slow
 def test_analysis_and_report_import_neither_torch_nor_libsumo(full_study):
     """Checked after a whole report, so imports made on first use count too."""
     _, _, modules, _ = full_study
     assert modules == ""
 
 
+@pytest.mark.slow
 def test_a_full_size_study_is_reported(full_study):
     # its speed is measured by scripts/bench_report.py, not here
     run_dir, wall, _, inner = full_study

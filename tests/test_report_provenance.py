@@ -57,6 +57,7 @@ def _section(markdown: str) -> str:
     return markdown[start:markdown.index("\n## ", start + 1)]
 
 
+@pytest.mark.slow
 def test_a_run_on_another_network_names_it_and_its_warnings(slow_net_run):
     manifest = json.loads((slow_net_run / "manifest.json").read_text())
     assert manifest["network_warnings"]  # the premise: this network has a check-net warning
@@ -73,6 +74,7 @@ def test_a_run_on_another_network_names_it_and_its_warnings(slow_net_run):
     assert stats["provenance"]["network"]["name"].endswith("slowarms.toml")
 
 
+@pytest.mark.slow
 def test_the_session_length_is_the_trials_plus_the_pauses(slow_net_run):
     trials = pd.read_csv(slow_net_run / "trials.csv")
     decisions = pd.read_csv(slow_net_run / "decisions.csv")
@@ -103,6 +105,7 @@ def test_the_human_effect_is_the_paired_sad_minus_happy_of_exploration(tmp_path)
     assert effect["participants"] == 6
 
 
+@pytest.mark.slow
 def test_driver_source_music_effect_and_calibration_are_read_or_not_recorded(tmp_path):
     run_dir = write_synthetic_run(tmp_path / "run", participants=3, seed=1)
     bare = build_stats(load_run(run_dir))["provenance"]

@@ -18,6 +18,8 @@ import pytest
 
 from moodcross.cli import main
 
+pytestmark = pytest.mark.slow  # each test stops a real multi-process run
+
 TINY = "participants = 4\nblocks = 4\ntrials_per_block = 5\nexplore_blocks = 2\nseed = 11\n"
 
 

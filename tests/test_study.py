@@ -50,6 +50,7 @@ def tables(run_dir: Path) -> tuple[str, str]:
     return ((run_dir / "trials.csv").read_text(), (run_dir / "decisions.csv").read_text())
 
 
+@pytest.mark.slow
 def test_small_run_writes_the_documented_tables(tmp_path: Path) -> None:
     out = run(tmp_path, "run", small_config(tmp_path), "--workers", "2")
     trials = pd.read_csv(out / "trials.csv")
@@ -75,6 +76,7 @@ def test_small_run_writes_the_documented_tables(tmp_path: Path) -> None:
     assert (out / "checkpoints" / "p000.pt").exists() and (out / "checkpoints" / "p001.pt").exists()
 
 
+@pytest.mark.slow
 def test_same_config_same_tables_for_1_and_2_workers(tmp_path: Path) -> None:
     config = small_config(tmp_path)
     a = run(tmp_path, "a", config, "--workers", "1")
@@ -83,6 +85,7 @@ def test_same_config_same_tables_for_1_and_2_workers(tmp_path: Path) -> None:
     assert tables(a) == tables(b) == tables(c)
 
 
+@pytest.mark.slow
 def test_a_participant_does_not_depend_on_how_many_run(tmp_path: Path) -> None:
     two = pd.read_csv(run(tmp_path, "two", small_config(tmp_path, 2)) / "trials.csv")
     four = pd.read_csv(run(tmp_path, "four", small_config(tmp_path, 4)) / "trials.csv")
@@ -90,6 +93,7 @@ def test_a_participant_does_not_depend_on_how_many_run(tmp_path: Path) -> None:
     pd.testing.assert_frame_equal(two, four[four.participant < 2].reset_index(drop=True))
 
 
+@pytest.mark.slow
 def test_resume_after_kill_equals_an_uninterrupted_run(tmp_path: Path) -> None:
     config = small_config(tmp_path, 2, tpb=10)
     whole = run(tmp_path, "whole", config, "--workers", "1")
@@ -113,6 +117,7 @@ def test_resume_after_kill_equals_an_uninterrupted_run(tmp_path: Path) -> None:
     assert manifest["status"] == "finished" and manifest["wall_s"] > 0
 
 
+@pytest.mark.slow
 def test_resume_with_another_configuration_is_refused(tmp_path: Path) -> None:
     out = run(tmp_path, "run", small_config(tmp_path))
     proc = moodcross("run", "--config", str(small_config(tmp_path)), "--out", str(out),
@@ -122,6 +127,7 @@ def test_resume_with_another_configuration_is_refused(tmp_path: Path) -> None:
     assert "seed: 5 -> 9" in proc.stderr
 
 
+@pytest.mark.slow
 def test_existing_run_directory_is_never_overwritten(tmp_path: Path) -> None:
     config = small_config(tmp_path)
     out = run(tmp_path, "run", config)
@@ -167,6 +173,7 @@ def make(params, rng):
 """
 
 
+@pytest.mark.slow
 def test_a_failing_participant_keeps_the_others_and_names_the_resume(tmp_path: Path) -> None:
     import numpy as np
 
@@ -192,6 +199,7 @@ def test_a_failing_participant_keeps_the_others_and_names_the_resume(tmp_path: P
     assert '"status": "failed"' in (out / "manifest.json").read_text()
 
 
+@pytest.mark.slow
 def test_ray_backend_gives_the_same_tables(tmp_path: Path) -> None:
     pytest.importorskip("ray")
     config = small_config(tmp_path)
@@ -206,6 +214,7 @@ FIGURES = ("fig3_completion_by_phase.png", "fig4_completion_by_mood.png",
            "learning_curve.png", "participant_gains.png")
 
 
+@pytest.mark.slow
 def test_run_ends_with_the_report_of_its_real_records(tmp_path: Path) -> None:
     import json
 

@@ -44,6 +44,7 @@ def swept(tmp_path_factory) -> tuple[Path, Path]:
     return root, root / "out"
 
 
+@pytest.mark.slow
 def test_progress_to_a_file_is_one_plain_line_per_run(swept):
     root, _ = swept
     err = (root / "sweep.err").read_text()
@@ -58,6 +59,7 @@ def _files(run_dir: Path) -> dict[str, bytes]:
                                                     "decisions.csv")}
 
 
+@pytest.mark.slow
 def test_every_combination_is_an_ordinary_run_directory(swept):
     _, out = swept
     assert sorted(p.name for p in out.iterdir()) == sorted([*RUNS, "comparison"])
@@ -66,6 +68,7 @@ def test_every_combination_is_an_ordinary_run_directory(swept):
         assert (out / name / "checkpoints").is_dir(), name
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("seed", "driver"), [("0", "mood"), ("1", "mood-blind")])
 def test_each_run_equals_the_same_run_made_alone(swept, seed, driver):
     root, out = swept
@@ -75,6 +78,7 @@ def test_each_run_equals_the_same_run_made_alone(swept, seed, driver):
     assert _files(out / f"seed-{seed}__driver-{driver}") == _files(alone)
 
 
+@pytest.mark.slow
 def test_a_rerun_skips_finished_runs_and_gives_the_same_comparison(swept):
     root, out = swept
     manifests = {n: (out / n / "manifest.json").read_bytes() for n in RUNS}
@@ -85,6 +89,7 @@ def test_a_rerun_skips_finished_runs_and_gives_the_same_comparison(swept):
     assert (out / "comparison" / "comparison.csv").read_bytes() == before
 
 
+@pytest.mark.slow
 def test_comparison_has_one_row_per_run_with_both_verdicts(swept):
     _, out = swept
     with (out / "comparison" / "comparison.csv").open() as fh:
@@ -101,6 +106,7 @@ def test_comparison_has_one_row_per_run_with_both_verdicts(swept):
     assert "| seed-0__driver-mood |" in (out / "comparison" / "comparison.md").read_text()
 
 
+@pytest.mark.slow
 def test_compare_on_the_same_directories_gives_the_same_table(swept):
     root, out = swept
     again = root / "compared"
@@ -109,6 +115,7 @@ def test_compare_on_the_same_directories_gives_the_same_table(swept):
         assert (again / name).read_bytes() == (out / "comparison" / name).read_bytes()
 
 
+@pytest.mark.slow
 def test_sweep_with_a_changed_base_refuses_to_mix_configurations(swept, tmp_path, capsys):
     root, out = swept
     write(tmp_path / "small.toml", SMALL.replace("trials_per_block = 2", "trials_per_block = 4"))
@@ -118,6 +125,7 @@ def test_sweep_with_a_changed_base_refuses_to_mix_configurations(swept, tmp_path
     assert err.count("\n") == 1 and "different configuration" in err and "trials_per_block" in err
 
 
+@pytest.mark.slow
 def test_a_finished_run_whose_input_file_changed_is_refused(tmp_path, capsys):
     import shutil
 
@@ -188,11 +196,11 @@ def test_bad_sweep_files_name_the_problem(tmp_path, text, message):
     assert isinstance(info.value, SweepError) or "config" in type(info.value).__name__.lower()
 
 
-def test_bad_sweep_file_is_one_line_and_exit_2(tmp_path):
+def test_bad_sweep_file_is_one_line_and_exit_2(tmp_path, capsys):
     sweep = write(tmp_path / "bad.toml", "[axes]\nseed = [1, 1]\n")
-    proc = moodcross("sweep", str(sweep), "--out", str(tmp_path / "o"), check=False)
-    assert proc.returncode == 2 and proc.stderr.count("\n") == 1
-    assert "repeats a value" in proc.stderr and not (tmp_path / "o").exists()
+    assert main(["sweep", str(sweep), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "repeats a value" in err and not (tmp_path / "o").exists()
 
 
 def test_compare_of_a_missing_directory_is_one_line(tmp_path, capsys):
@@ -201,6 +209,7 @@ def test_compare_of_a_missing_directory_is_one_line(tmp_path, capsys):
     assert err.count("\n") == 1 and "nope" in err
 
 
+@pytest.mark.slow
 def test_ray_backend_gives_the_same_runs(swept, tmp_path):
     pytest.importorskip("ray")
     root, out = swept

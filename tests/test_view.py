@@ -57,6 +57,7 @@ def display():
         proc.wait()
 
 
+@pytest.mark.slow
 def test_screenshot_of_a_trial_shows_both_cars(run, tmp_path, display):
     shot = tmp_path / "trial.png"
     done = subprocess.run([sys.executable, "-m", "moodcross.cli", "view", str(run),
