@@ -22,13 +22,13 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, ClassVar, NoReturn
 
+from av_agent.config import TARGETS, AgentConfig
 from moodcross.errors import ConfigError
+from sumo_net.timing import BRAKE_WAIT_FROM
 
 Scalar = str | int | float | bool
 FIRST_MOODS = ("balanced", "happy", "sad")
 FIRST_MODELS = ("balanced", "unaware", "aware")
-BRAKE_WAIT_FROM = ("stop", "command")
-TARGETS = ("q", "mc", "td")
 BACKENDS = ("process", "ray")
 DEFAULT_CONFIG_FILE = Path(__file__).with_name("default_config.toml")  # the defaults, commented
 MAX_SEED = 2**63 - 1  # TOML's largest integer: config.toml must hold the seed
@@ -144,17 +144,18 @@ class DriverSettings:
 class AgentSettings:
     """The AV's two DQN learners, music-unaware and music-aware ([agent]); paper III-D."""
 
-    gamma: float = 0.9  # discount factor, (0, 1]; paper: "set to gamma = 0.9"
-    hidden: int = 32  # units in each of the two hidden ReLU layers, >= 1; paper: 32
-    learning_rate: float = 1e-3  # Adam step, (0, 1]; not in the paper: Adam's own default
-    replay_trials: int = 20  # whole trials resampled after each trial, >= 1; paper: 20
-    iterations: int = 100  # training iterations on them after each trial, >= 0; paper: 100
+    # the defaults are the agent's own (av_agent.config.AgentConfig), documented there
+    gamma: float = AgentConfig.gamma  # discount factor, (0, 1]; paper: "set to gamma = 0.9"
+    hidden: int = AgentConfig.hidden  # units in each of the two hidden ReLU layers; paper: 32
+    learning_rate: float = AgentConfig.learning_rate  # Adam step, (0, 1]; Adam's own default
+    replay_trials: int = AgentConfig.replay_trials  # whole trials resampled per trial; paper: 20
+    iterations: int = AgentConfig.iterations  # training iterations after each trial; paper: 100
     #: regression target (docs/design.md): "q" fits Q(s_i, a_i) to the paper's DQN update
     #: r_i + gamma * max Q_target(s_{i+1}, .) with the back-propagated r_i = gamma^(T-i) r_T;
     #: "mc" fits it to gamma^(T-i) * r_T itself; "td" to the sparse-reward one-step target
-    target: str = "q"
-    target_sync: int = 100  # iterations between target-network syncs, >= 1; "q" and "td"
-    shared_init: bool = True  # both models' initial weights from one seed
+    target: str = AgentConfig.target
+    target_sync: int = AgentConfig.target_sync  # iterations between target syncs; "q", "td"
+    shared_init: bool = AgentConfig.shared_init  # both models' initial weights from one seed
 
     def __post_init__(self) -> None:
         _check(self, "agent.gamma", float, 0.0, 1.0)

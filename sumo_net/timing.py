@@ -15,6 +15,9 @@ from __future__ import annotations
 import math
 
 BRAKE_WAIT = (3.0, 5.0)  # s, the paper's "randomized duration of 3-5 seconds" after a BRAKE
+# when that wait starts: once the AV stands ("If the agent stopped, it would make an additional
+# decision after waiting"), or at the BRAKE decision itself
+BRAKE_WAIT_FROM = ("stop", "command")
 BRAKE_MARGIN = 1.0  # m between the AV's front after a BRAKE and the conflict zone
 # A human cruise speed below this share of the lane's limit is slower than any participant
 # the `mood` driver draws within 3 sd under sad music (0.34 of the limit, docs/drivers.md),

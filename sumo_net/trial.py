@@ -17,14 +17,13 @@ from drivers.base import Driver, DriverCommand, Mood
 from drivers.registry import load_driver, make_driver
 from sumo_net.errors import NetworkError
 from sumo_net.spec import NetworkSpec, load_network
-from sumo_net.timing import BRAKE_WAIT
+from sumo_net.timing import BRAKE_WAIT, BRAKE_WAIT_FROM
 from sumo_net.world import Snapshot, World
 
 ACTIONS = ("FAST", "SLOW", "BRAKE")
 FAST, SLOW, BRAKE = range(3)
 # When the 3-5 s wait after a BRAKE starts: "stop" (once the AV has stopped, the paper's "after
 # waiting": docs/design.md) or "command" (from the BRAKE command itself).
-BRAKE_WAIT_FROM = ("stop", "command")
 CRASH_PENALTY = 100.0  # the paper's r = -t - 100 * crashed
 
 
