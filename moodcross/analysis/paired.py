@@ -14,7 +14,13 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-from moodcross.analysis.stats import TestResult, _clean, _num, not_testable, wilson
+from moodcross.analysis.stats import (
+    TestResult,
+    finite,
+    finite_values,
+    not_testable,
+    wilson,
+)
 
 __all__ = ["mean_ci", "mixed_model", "paired", "paired_t", "wilcoxon", "wilson"]
 
@@ -29,7 +35,7 @@ ALTERNATIVES = {"two-sided": "two-sided", "greater": "one-sided (H1: mean differ
 
 def mean_ci(values: Any, confidence: float = CONFIDENCE) -> dict[str, Any]:
     """n, mean, SD, SE and the t-based confidence interval of the mean."""
-    arr = _clean(values)
+    arr = finite_values(values)
     n = int(arr.size)
     out: dict[str, Any] = {"n": n, "mean": None, "sd": None, "se": None,
                            "ci_low": None, "ci_high": None}
@@ -46,7 +52,7 @@ def mean_ci(values: Any, confidence: float = CONFIDENCE) -> dict[str, Any]:
 
 def paired_t(diffs: Any, alternative: str = "two-sided") -> TestResult:
     """One-sample t-test of per-participant differences against 0; effect size dz."""
-    d = _clean(diffs)
+    d = finite_values(diffs)
     name = PAIRED_T.format(alt=ALTERNATIVES[alternative])
     detail = mean_ci(d)
     detail["n_zero"] = int((d == 0).sum())
@@ -57,12 +63,13 @@ def paired_t(diffs: Any, alternative: str = "two-sided") -> TestResult:
     res = stats.ttest_1samp(d, 0.0, alternative=alternative)
     detail["df"] = int(d.size - 1)
     dz = float(d.mean() / d.std(ddof=1))
-    return TestResult(name, _num(res.statistic), _num(res.pvalue), _num(dz), DZ, detail=detail)
+    return TestResult(name, finite(res.statistic), finite(res.pvalue), finite(dz), DZ,
+                      detail=detail)
 
 
 def wilcoxon(diffs: Any, alternative: str = "two-sided") -> TestResult:
     """Wilcoxon signed-rank test of the differences (zeros dropped, as in Wilcoxon's method)."""
-    d = _clean(diffs)
+    d = finite_values(diffs)
     name = WILCOXON.format(alt=ALTERNATIVES[alternative])
     nonzero = d[d != 0]
     detail: dict[str, Any] = {"n": int(d.size), "n_zero": int(d.size - nonzero.size),
@@ -81,7 +88,8 @@ def wilcoxon(diffs: Any, alternative: str = "two-sided") -> TestResult:
     detail["method"] = method
     detail |= {"w_plus": w_plus, "w_minus": w_minus}
     r = (w_plus - w_minus) / (w_plus + w_minus)
-    return TestResult(name, _num(res.statistic), _num(res.pvalue), _num(r), RANK_R, detail=detail)
+    return TestResult(name, finite(res.statistic), finite(res.pvalue), finite(r), RANK_R,
+                      detail=detail)
 
 
 def paired(diffs: Any, alternative: str = "two-sided") -> dict[str, Any]:
@@ -135,11 +143,11 @@ def mixed_model(frame: pd.DataFrame, formula: str, term: str) -> TestResult:
         return _clustered(data, formula, term, detail)
     coef = float(fit.params[term])
     scale = float(fit.scale)
-    detail |= {"coefficient": coef, "std_error": _num(fit.bse[term]), "converged": True,
-               "participant_variance": _num(float(fit.cov_re.iloc[0, 0])),
-               "residual_variance": _num(scale)}
-    return TestResult(name, _num(fit.tvalues[term]), _num(fit.pvalues[term]),
-                      _num(coef / math.sqrt(scale)) if scale > 0 else None, STD_COEF,
+    detail |= {"coefficient": coef, "std_error": finite(fit.bse[term]), "converged": True,
+               "participant_variance": finite(float(fit.cov_re.iloc[0, 0])),
+               "residual_variance": finite(scale)}
+    return TestResult(name, finite(fit.tvalues[term]), finite(fit.pvalues[term]),
+                      finite(coef / math.sqrt(scale)) if scale > 0 else None, STD_COEF,
                       detail=detail)
 
 
@@ -158,7 +166,7 @@ def _clustered(data: pd.DataFrame, formula: str, term: str, detail: dict[str, An
     if term not in fit.params.index or not math.isfinite(float(fit.bse[term])):
         return not_testable(name, STD_COEF, f"{term} cannot be estimated", **detail)
     coef = float(fit.params[term])
-    detail |= {"coefficient": coef, "std_error": _num(fit.bse[term])}
+    detail |= {"coefficient": coef, "std_error": finite(fit.bse[term])}
     resid_sd = math.sqrt(fit.scale) if fit.scale > 0 else None
-    return TestResult(name, _num(fit.tvalues[term]), _num(fit.pvalues[term]),
-                      _num(coef / resid_sd) if resid_sd else None, STD_COEF, detail=detail)
+    return TestResult(name, finite(fit.tvalues[term]), finite(fit.pvalues[term]),
+                      finite(coef / resid_sd) if resid_sd else None, STD_COEF, detail=detail)

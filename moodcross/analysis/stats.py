@@ -44,7 +44,7 @@ def not_testable(test: str, effect_size_name: str, reason: str, **detail: Any) -
     return TestResult(test, None, None, None, effect_size_name, False, reason, dict(detail))
 
 
-def _num(x: Any) -> float | None:
+def finite(x: Any) -> float | None:
     """A finite float, or None (JSON has no NaN/inf)."""
     if x is None:
         return None
@@ -90,7 +90,8 @@ def wilson(k: int, n: int, confidence: float = 0.95) -> tuple[float | None, floa
     return max(0.0, centre - half), min(1.0, centre + half)
 
 
-def _clean(values: Any) -> np.ndarray:
+def finite_values(values: Any) -> np.ndarray:
+    """The finite values as a float array (NaN and infinities dropped)."""
     arr = np.asarray(values, dtype=float)
     return arr[np.isfinite(arr)]
 
@@ -113,7 +114,7 @@ def cohens_d(a: np.ndarray, b: np.ndarray) -> float | None:
 
 def welch(a: Any, b: Any) -> TestResult:
     """Welch's t-test of mean(a) vs mean(b); effect size Cohen's d (pooled SD)."""
-    a, b = _clean(a), _clean(b)
+    a, b = finite_values(a), finite_values(b)
     detail: dict[str, Any] = {"n_a": int(a.size), "n_b": int(b.size)}
     if a.size < 2 or b.size < 2:
         return not_testable(WELCH, COHEN_D, "fewer than 2 values in a group", **detail)
@@ -127,15 +128,16 @@ def welch(a: Any, b: Any) -> TestResult:
     with warnings.catch_warnings():  # scipy warns about a constant group; its variance is 0
         warnings.simplefilter("ignore", RuntimeWarning)
         res = stats.ttest_ind(a, b, equal_var=False)
-    detail["df"] = _num(getattr(res, "df", None))
+    detail["df"] = finite(getattr(res, "df", None))
     return TestResult(
-        WELCH, _num(res.statistic), _num(res.pvalue), _num(cohens_d(a, b)), COHEN_D, detail=detail
+        WELCH, finite(res.statistic), finite(res.pvalue), finite(cohens_d(a, b)), COHEN_D,
+        detail=detail,
     )
 
 
 def mann_whitney(a: Any, b: Any) -> TestResult:
     """Two-sided Mann-Whitney U; effect size the rank-biserial correlation."""
-    a, b = _clean(a), _clean(b)
+    a, b = finite_values(a), finite_values(b)
     detail: dict[str, Any] = {"n_a": int(a.size), "n_b": int(b.size)}
     if a.size < 1 or b.size < 1:
         return not_testable(MWU, RANK_BISERIAL, "a group is empty", **detail)
@@ -145,7 +147,8 @@ def mann_whitney(a: Any, b: Any) -> TestResult:
     detail |= {"median_a": float(np.median(a)), "median_b": float(np.median(b))}
     res = stats.mannwhitneyu(a, b, alternative="two-sided")
     r = 2.0 * float(res.statistic) / (a.size * b.size) - 1.0
-    return TestResult(MWU, _num(res.statistic), _num(res.pvalue), r, RANK_BISERIAL, detail=detail)
+    return TestResult(MWU, finite(res.statistic), finite(res.pvalue), r, RANK_BISERIAL,
+                      detail=detail)
 
 
 def two_sample(a: Any, b: Any) -> dict[str, dict[str, Any]]:
@@ -189,15 +192,15 @@ def interaction_ols(frame: pd.DataFrame, value: str) -> TestResult:
     detail |= {
         "term": INTERACTION_TERM,
         "coefficient": coef,
-        "std_error": _num(fit.bse[INTERACTION_TERM]),
+        "std_error": finite(fit.bse[INTERACTION_TERM]),
         "df_resid": float(fit.df_resid),
     }
     resid_sd = math.sqrt(fit.scale) if fit.scale > 0 else None
     return TestResult(
         name,
-        _num(fit.tvalues[INTERACTION_TERM]),
-        _num(fit.pvalues[INTERACTION_TERM]),
-        _num(coef / resid_sd) if resid_sd else None,
+        finite(fit.tvalues[INTERACTION_TERM]),
+        finite(fit.pvalues[INTERACTION_TERM]),
+        finite(coef / resid_sd) if resid_sd else None,
         STD_COEF,
         detail=detail,
     )
@@ -231,7 +234,7 @@ def chi_square(table: Any, rows: list[str], columns: list[str]) -> TestResult:
     n = kept.sum()
     v = math.sqrt(raw_chi2 / (n * (min(kept.shape) - 1)))
     detail["dof"] = int(dof)
-    return TestResult(name, _num(chi2), _num(p), _num(v), CRAMER_V, detail=detail)
+    return TestResult(name, finite(chi2), finite(p), finite(v), CRAMER_V, detail=detail)
 
 
 FISHER = "Fisher's exact test, {alt}"
@@ -246,7 +249,8 @@ def fisher(k_a: int, n_a: int, k_b: int, n_b: int, alternative: str = "two-sided
         return not_testable(FISHER.format(alt=alt), RISK_DIFF, "a group has no trials", **detail)
     table = [[k_a, n_a - k_a], [k_b, n_b - k_b]]
     odds, p = stats.fisher_exact(table, alternative=alternative)
-    detail["odds_ratio"] = _num(odds)
+    detail["odds_ratio"] = finite(odds)
     return TestResult(
-        FISHER.format(alt=alt), _num(odds), _num(p), k_a / n_a - k_b / n_b, RISK_DIFF, detail=detail
+        FISHER.format(alt=alt), finite(odds), finite(p), k_a / n_a - k_b / n_b, RISK_DIFF,
+        detail=detail,
     )
