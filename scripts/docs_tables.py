@@ -28,9 +28,9 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:  # run as a script from anywhere
     sys.path.insert(0, str(ROOT))
 
-from moodcross.analysis.claims import format_num as fn  # noqa: E402
-from moodcross.analysis.claims import format_p as fp  # noqa: E402
 from moodcross.analysis.compare import MUSIC_SHORT  # noqa: E402
+from moodcross.analysis.formatting import format_num as fn  # noqa: E402
+from moodcross.analysis.formatting import format_p as fp  # noqa: E402
 from moodcross.analysis.load import load_run  # noqa: E402
 from moodcross.analysis.report import build_stats  # noqa: E402
 

@@ -10,19 +10,12 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from moodcross.analysis.claims import (
-    NOT_REPRODUCED,
-    NOT_TESTABLE,
-    ORDER,
-    PAPER,
-    REPRODUCED,
-    RULES,
-    claims,
-)
+from moodcross.analysis.claims import PAPER, RULES, claims
 from moodcross.analysis.load import load_run
 from moodcross.analysis.participant_claims import RULES_PARTICIPANT
 from moodcross.analysis.study import analyse
 from moodcross.analysis.synth import SynthEffects, write_synthetic_run
+from moodcross.analysis.verdicts import NOT_REPRODUCED, NOT_TESTABLE, ORDER, REPRODUCED
 
 # the paper beside the checkout (../shared/paper), where the project's workplace keeps it
 PAPER_TEXT = Path(__file__).resolve().parents[2] / "shared" / "paper" / "000_86d6da6c15fd9996.txt"

@@ -9,12 +9,13 @@ import pytest
 from statsmodels.stats.multitest import multipletests
 from statsmodels.stats.power import TTestPower
 
-from moodcross.analysis.claims import NOT_REPRODUCED, REPRODUCED, claims
+from moodcross.analysis.claims import claims
 from moodcross.analysis.load import load_run
 from moodcross.analysis.multiple import holm, min_detectable_dz, min_detectable_w, upper_bound
 from moodcross.analysis.participant_claims import early_brake_allowed
 from moodcross.analysis.report import build_stats, write_report_files
 from moodcross.analysis.synth import SynthEffects, write_synthetic_run
+from moodcross.analysis.verdicts import NOT_REPRODUCED, REPRODUCED
 
 EQUAL_CRASHES = {"crash_explore": 0.03, "crash_unaware": 0.03, "crash_aware": 0.03}
 CASES = {

@@ -11,7 +11,7 @@ import pandas as pd
 import pytest
 
 from moodcross.analysis import paired as paired_mod
-from moodcross.analysis.claims import format_p
+from moodcross.analysis.formatting import format_p
 from moodcross.analysis.load import load_run
 from moodcross.analysis.paired import mean_ci, mixed_model, paired_t, wilcoxon
 from moodcross.analysis.participant import actions, drift, participant_level, power

@@ -13,10 +13,10 @@ import matplotlib.image
 import pandas as pd
 import pytest
 
-from moodcross.analysis.claims import NOT_REPRODUCED, NOT_TESTABLE, REPRODUCED
 from moodcross.analysis.report import STATS_KEYS, write_report
 from moodcross.analysis.style import FIGURE_FILES
 from moodcross.analysis.synth import SynthEffects, write_synthetic_run
+from moodcross.analysis.verdicts import NOT_REPRODUCED, NOT_TESTABLE, REPRODUCED
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 DOCS = Path(__file__).resolve().parents[1] / "docs" / "report.md"

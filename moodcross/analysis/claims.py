@@ -11,11 +11,14 @@ from __future__ import annotations
 from typing import Any
 
 from moodcross.analysis import claims_more as more
+from moodcross.analysis.formatting import format_num as _num
+from moodcross.analysis.formatting import format_p as _p
+from moodcross.analysis.formatting import format_pct as _pct
 from moodcross.analysis.load import MOODS
 from moodcross.analysis.music import THRESHOLDS, by_music
-
-REPRODUCED, NOT_REPRODUCED, NOT_TESTABLE = "reproduced", "not reproduced", "not testable here"
-EARLY_BRAKE_MAX = 0.01
+from moodcross.analysis.participant_claims import DECIDERS as PARTICIPANT
+from moodcross.analysis.participant_claims import RULES_PARTICIPANT
+from moodcross.analysis.verdicts import EARLY_BRAKE_MAX, decide, p_below, with_music
 
 PAPER: dict[int, list[tuple[str, str]]] = {  # (where in the paper, verbatim words)
     1: [
@@ -89,18 +92,6 @@ PAPER: dict[int, list[tuple[str, str]]] = {  # (where in the paper, verbatim wor
     **more.PAPER_MORE,
 }
 
-#: The order every rule applies (docs/report.md): data missing -> not testable here; claimed
-#: direction false -> not reproduced; a needed test not computable -> not testable here;
-#: otherwise the p-value thresholds decide.
-ORDER = (
-    "Every rule is applied in this order: (a) not testable here if a group the rule compares "
-    "is missing or too small; (b) not reproduced if the claimed direction does not hold in the "
-    "means or shares, over both moods or, for claims 1-4 and 8 (the aware model's advantage), "
-    "under either music alone; (c) not testable here if the direction holds but a needed test "
-    "cannot be computed (e.g. no variance); (d) otherwise reproduced iff the p-value "
-    "conditions hold."
-)
-
 RULES = {
     1: (
         "data: each phase has >= 2 completed trials; direction: mean completion time explore > "
@@ -168,41 +159,6 @@ FIGURES = {
 }
 
 
-def format_p(p: float | None, small: str = ".2g") -> str:
-    """A p-value for people: 3 decimals, or `small` (scientific) format below 0.001."""
-    if p is None:
-        return "n/a"
-    if p <= 0.0:  # underflow: the true p is below the smallest double, never 0
-        return "< 1e-300"
-    return format(p, small) if p < 0.001 else f"{p:.3f}"
-
-
-def format_num(x: float | None, fmt: str = ".2f") -> str:
-    return "n/a" if x is None else format(x, fmt)
-
-
-_p, _num = format_p, format_num  # short names for the many claim texts below
-
-
-def _pct(x: float | None) -> str:
-    return "n/a" if x is None else f"{100 * x:.1f}%"
-
-
-def _decide(data: bool, direction: bool, testable: bool, significant: bool) -> str:
-    """The verdict in the documented order (see ORDER)."""
-    if not data:
-        return NOT_TESTABLE
-    if not direction:
-        return NOT_REPRODUCED
-    if not testable:
-        return NOT_TESTABLE
-    return REPRODUCED if significant else NOT_REPRODUCED
-
-
-def _p_below(test: dict[str, Any], alpha: float) -> bool:
-    return bool(test["testable"] and test["p_value"] is not None and test["p_value"] < alpha)
-
-
 def _claim1(s: dict[str, Any]) -> tuple[str, str]:
     tests = [t for pair in s["phase_tests"].values() for t in pair.values()]
     by_phase = s["completion_time"]["by_phase"]
@@ -214,8 +170,8 @@ def _claim1(s: dict[str, Any]) -> tuple[str, str]:
         f"mean time explore {_num(means['explore'])} s, unaware {_num(means['unaware'])} s, "
         f"aware {_num(means['aware'])} s; largest of 6 p = {_p(largest)}"
     )
-    verdict = _decide(
-        data, direction, all(t["testable"] for t in tests), all(_p_below(t, 0.001) for t in tests)
+    verdict = decide(
+        data, direction, all(t["testable"] for t in tests), all(p_below(t, 0.001) for t in tests)
     )
     return verdict, text
 
@@ -235,8 +191,8 @@ def _claim2(s: dict[str, Any]) -> tuple[str, str]:
     )
     tests = [inter, *per_mood]
     alpha = THRESHOLDS[2]
-    return _decide(data, direction, all(t["testable"] for t in tests),
-                   all(_p_below(t, alpha) for t in tests)), text
+    return decide(data, direction, all(t["testable"] for t in tests),
+                   all(p_below(t, alpha) for t in tests)), text
 
 
 def _claim3(s: dict[str, Any]) -> tuple[str, str]:
@@ -254,8 +210,8 @@ def _claim3(s: dict[str, Any]) -> tuple[str, str]:
     )
     testable = w["testable"] and u["testable"] and inter["testable"]
     alpha = THRESHOLDS[3]
-    significant = _p_below(w, alpha) and _p_below(u, alpha) and _p_below(inter, alpha)
-    return _decide(data, direction, testable, significant), text
+    significant = p_below(w, alpha) and p_below(u, alpha) and p_below(inter, alpha)
+    return decide(data, direction, testable, significant), text
 
 
 def _claim4(s: dict[str, Any]) -> tuple[str, str]:
@@ -271,8 +227,8 @@ def _claim4(s: dict[str, Any]) -> tuple[str, str]:
         f"{action} {_num(None if d is None else 100 * d, '+.1f')} pp (p = {_p(t['p_value'])})"
         for action, d, t in zip(want, diffs, tests, strict=True)
     ]
-    verdict = _decide(
-        data, direction, all(t["testable"] for t in tests), all(_p_below(t, 0.05) for t in tests)
+    verdict = decide(
+        data, direction, all(t["testable"] for t in tests), all(p_below(t, 0.05) for t in tests)
     )
     return verdict, "aware - unaware share: " + ", ".join(parts)
 
@@ -283,7 +239,7 @@ def _claim5(s: dict[str, Any]) -> tuple[str, str]:
     data = all(e[m]["n"] > 0 for m in models)
     passed = data and all(e[m]["rate"] <= EARLY_BRAKE_MAX for m in models)
     text = "; ".join(f"{m} {e[m]['k']}/{e[m]['n']} BRAKE ({_pct(e[m]['rate'])})" for m in models)
-    return _decide(data, True, True, passed), "at start/mid: " + text
+    return decide(data, True, True, passed), "at start/mid: " + text
 
 
 def _claim6(s: dict[str, Any]) -> tuple[str, str]:
@@ -295,7 +251,7 @@ def _claim6(s: dict[str, Any]) -> tuple[str, str]:
         f"p = {_p(one['p_value'])} (two-sided p = {_p(c['aware_vs_unaware']['p_value'])})"
     )
     data = one["testable"]  # Fisher is computable whenever both models have trials
-    return _decide(data, True, True, data and one["p_value"] >= 0.05), text
+    return decide(data, True, True, data and one["p_value"] >= 0.05), text
 
 
 def _claim7(s: dict[str, Any]) -> tuple[str, str]:
@@ -310,42 +266,28 @@ def _claim7(s: dict[str, Any]) -> tuple[str, str]:
     text = "; ".join(f"{p}/{m} p = {_p(t['p_value'])}" for (p, m), t in tests.items())
     text += (f"; {len(fam['rejected'])} of 4 with Holm p < 0.05 (smallest "
              f"{_p(fam['smallest_adjusted_p'])}); {power}")
-    return _decide(data, True, True, data and not fam["rejected"]), "model x action: " + text
+    return decide(data, True, True, data and not fam["rejected"]), "model x action: " + text
 
 
 def _claim8(s: dict[str, Any]) -> tuple[str, str]:
     (data, direction, testable, significant), text = more.claim8(s, by_music(s, 8, "pooled"))
-    return _decide(data, direction, testable, significant), text
+    return decide(data, direction, testable, significant), text
 
 
 def _claim9(s: dict[str, Any]) -> tuple[str, str]:
     data, none, text, _ = more.claim9(s)
-    return _decide(data, True, True, none), text
-
-
-def with_music(verdict: str, music: dict[str, Any] | None) -> str:
-    """Step (b) of ORDER under each music: a claimed advantage must point the claimed way
-    under happy and under sad music alone (a mood without data: not testable)."""
-    if music is None or verdict != REPRODUCED:
-        return verdict
-    if any(music[m]["direction"] == "none" for m in MOODS):
-        return NOT_TESTABLE
-    return REPRODUCED if music["holds_under_each"] else NOT_REPRODUCED
+    return decide(data, True, True, none), text
 
 
 def claims(stats: dict[str, Any]) -> list[dict[str, Any]]:
     """One row per paper finding: id, claim, paper quote, figure, this run's numbers, and two
     verdicts: the participant-level one (the main one) and the paper's pooled analysis; for
     the claims about the aware model's advantage, the direction under each music."""
-    # imported here: the participant-level rules use this module's helpers
-    from moodcross.analysis.participant_claims import DECIDERS as PARTICIPANT
-    from moodcross.analysis.participant_claims import RULES_PARTICIPANT
-
     deciders = {1: _claim1, 2: _claim2, 3: _claim3, 4: _claim4, 5: _claim5, 6: _claim6,
                 7: _claim7, 8: _claim8, 9: _claim9}
     rows = []
-    for i, decide in deciders.items():
-        verdict, observed = decide(stats)
+    for i, pooled_rule in deciders.items():
+        verdict, observed = pooled_rule(stats)
         verdict_p, observed_p = PARTICIPANT[i](stats)
         music, music_p = by_music(stats, i, "pooled"), by_music(stats, i, "participant")
         verdict, verdict_p = with_music(verdict, music), with_music(verdict_p, music_p)

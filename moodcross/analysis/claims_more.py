@@ -2,7 +2,7 @@
 every phase and music), pooled and at participant level, and the multiple-testing and power
 statements of the absence claims (5, 7, 9).
 
-Same conventions as `claims` (fixed rules, the order `claims.ORDER`, thresholds
+Same conventions as `claims` (fixed rules, the order `verdicts.ORDER`, thresholds
 `music.THRESHOLDS`). An absence claim ("no difference") is decided on Holm-adjusted p-values
 over its family of tests, and reports the smallest effect the family would have found with
 power 0.8 at Holm's strictest step (alpha / number of tests), so a "reproduced" that comes
@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from moodcross.analysis.formatting import format_p as _p
 from moodcross.analysis.load import MOODS, PHASES
 from moodcross.analysis.multiple import POWER, holm, min_detectable_dz, min_detectable_w
 from moodcross.analysis.music import THRESHOLDS
@@ -73,12 +74,6 @@ RULES_MORE_PARTICIPANT = {
         "difference is the same counts as a difference iff that difference is not 0"
     ),
 }
-
-
-def _p(p: float | None) -> str:
-    from moodcross.analysis.claims import format_p
-
-    return format_p(p)
 
 
 def _w(x: float | None) -> str:

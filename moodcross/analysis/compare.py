@@ -21,8 +21,8 @@ from typing import Any
 
 from matplotlib.figure import Figure
 
-from moodcross.analysis.claims import format_num, format_p
 from moodcross.analysis.dose import DIAL, dose_figure
+from moodcross.analysis.formatting import format_num, format_p
 from moodcross.analysis.load import ReportError, load_run
 from moodcross.analysis.report import build_stats, write_report_files
 from moodcross.analysis.style import COLORS, DPI, new_figure

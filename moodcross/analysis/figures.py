@@ -15,7 +15,7 @@ from typing import Any
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from moodcross.analysis.claims import format_num
+from moodcross.analysis.formatting import format_num
 from moodcross.analysis.style import (
     ACTIONS,
     COLORS,

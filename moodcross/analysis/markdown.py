@@ -8,8 +8,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from moodcross.analysis.claims import format_num as fn
-from moodcross.analysis.claims import format_p
+from moodcross.analysis.formatting import format_num as fn
+from moodcross.analysis.formatting import format_p
 from moodcross.analysis.style import ACTIONS, FIGURE_FILES, LABELS, MODELS, MOODS, PHASES
 
 

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 from typing import Any
 
-from moodcross.analysis.claims import ORDER, format_p
-from moodcross.analysis.claims import format_num as fn
+from moodcross.analysis.formatting import format_num as fn
+from moodcross.analysis.formatting import format_p
 from moodcross.analysis.markdown import table
+from moodcross.analysis.verdicts import ORDER
 
 TRUST = (
     "Which verdict to trust: the participant-level one, the first verdict column. The pooled "

@@ -14,6 +14,7 @@ from __future__ import annotations
 from typing import Any
 
 from moodcross.analysis.load import MOODS
+from moodcross.analysis.verdicts import REPRODUCED, p_below
 
 #: p-value threshold of each claim at both levels: the paper's captions where they state one
 #: (Fig. 3 and Fig. 5 "p << 0.001", read as p < 0.001; Fig. 4 "p < 0.01"), else 0.05.
@@ -22,7 +23,6 @@ MUSIC_CLAIMS = (1, 2, 3, 4, 8)
 WANT_ACTIONS = {"SLOW": -1, "FAST": +1, "BRAKE": +1}  # claim 4's claimed signs (aware - unaware)
 WANT_STOPLINE = {"BRAKE": +1, "SLOW": 0, "FAST": 0}  # claim 8: differ in all three, BRAKE up
 
-REPRODUCED = "reproduced"
 STATUSES = (REPRODUCED, "same direction (n.s.)", "reversed",
             "reversed (n.s.)", "mixed directions", "no difference", "not testable")
 
@@ -57,16 +57,12 @@ def _participant_parts(s: dict[str, Any], claim: int, mood: str) -> list[Part]:
             for x, sign in want.items()]
 
 
-def _p_ok(test: dict[str, Any], alpha: float) -> bool:
-    return bool(test["testable"] and test["p_value"] is not None and test["p_value"] < alpha)
-
-
 def _one(parts: list[Part], alpha: float) -> dict[str, Any]:
     signed = [(v, sign) for _, v, sign, _, _, _ in parts if sign != 0]
     values = [v for _, v, _, _, _, _ in parts]
     tests = [t for part in parts for t in part[3]]
     ps = [t["p_value"] for t in tests if t["p_value"] is not None]
-    significant = bool(tests) and all(_p_ok(t, alpha) for t in tests)
+    significant = bool(tests) and all(p_below(t, alpha) for t in tests)
     if None in values:
         direction = "none"
     elif all(v == 0 for v, _ in signed):  # e.g. neither model ever brakes there

@@ -1,6 +1,6 @@
 """The claims table's second verdict: each paper finding judged at participant level.
 
-Same verdicts and the same order of checks as the pooled rules (`claims.ORDER`), fixed in
+Same verdicts and the same order of checks as the pooled rules (`verdicts.ORDER`), fixed in
 advance and reading only `stats["participant_level"]`: one difference per participant, paired
 t and Wilcoxon signed-rank tests, the mixed models for completion time and speed. Thresholds
 are the pooled rules' (`music.THRESHOLDS`: the paper's captions where they state one, else
@@ -13,11 +13,12 @@ from collections.abc import Callable
 from typing import Any
 
 from moodcross.analysis import claims_more as more
-from moodcross.analysis.claims import EARLY_BRAKE_MAX, _decide, _p_below, _pct
-from moodcross.analysis.claims import format_num as _num
-from moodcross.analysis.claims import format_p as _p
+from moodcross.analysis.formatting import format_num as _num
+from moodcross.analysis.formatting import format_p as _p
+from moodcross.analysis.formatting import format_pct as _pct
 from moodcross.analysis.multiple import upper_bound
 from moodcross.analysis.music import THRESHOLDS, by_music
+from moodcross.analysis.verdicts import EARLY_BRAKE_MAX, decide, p_below
 
 #: claim 5: the share of participants allowed above EARLY_BRAKE_MAX (at least one, so that
 #: one participant alone never decides the claim)
@@ -96,8 +97,8 @@ def _claim1(s: dict[str, Any]) -> tuple[str, str]:
     )
     testable = all(t["testable"] for t in tests) and lmm["testable"]
     alpha = THRESHOLDS[1]
-    significant = all(_p_below(t, alpha) for t in tests) and _p_below(lmm, alpha)
-    return _decide(data, direction, testable, significant), text
+    significant = all(p_below(t, alpha) for t in tests) and p_below(lmm, alpha)
+    return decide(data, direction, testable, significant), text
 
 
 def _interaction_data(block: dict[str, Any]) -> bool:
@@ -123,8 +124,8 @@ def _claim2(s: dict[str, Any]) -> tuple[str, str]:
     # differences, the design's unit of replication, must agree too (as in rule 1).
     per_mood = [c["by_mood"][m][t] for m in ("happy", "sad") for t in ("paired_t", "wilcoxon")]
     tests = (inter, diff["paired_t"], diff["wilcoxon"], *per_mood)
-    return _decide(data, direction, all(t["testable"] for t in tests),
-                   all(_p_below(t, THRESHOLDS[2]) for t in tests)), text
+    return decide(data, direction, all(t["testable"] for t in tests),
+                   all(p_below(t, THRESHOLDS[2]) for t in tests)), text
 
 
 def _claim3(s: dict[str, Any]) -> tuple[str, str]:
@@ -142,8 +143,8 @@ def _claim3(s: dict[str, Any]) -> tuple[str, str]:
         f"{_p(mood_diff['paired_t']['p_value'])}"
     )
     tests = (d["paired_t"], d["wilcoxon"], inter, mood_diff["paired_t"], mood_diff["wilcoxon"])
-    return _decide(data, direction, all(t["testable"] for t in tests),
-                   all(_p_below(t, THRESHOLDS[3]) for t in tests)), text
+    return decide(data, direction, all(t["testable"] for t in tests),
+                   all(p_below(t, THRESHOLDS[3]) for t in tests)), text
 
 
 def _claim4(s: dict[str, Any]) -> tuple[str, str]:
@@ -159,8 +160,8 @@ def _claim4(s: dict[str, Any]) -> tuple[str, str]:
         for x, m in zip(want, means, strict=True)
     ]
     tests = [a[x]["paired_t"] for x in want]
-    verdict = _decide(data, direction, all(t["testable"] for t in tests),
-                      all(_p_below(t, THRESHOLDS[4]) for t in tests))
+    verdict = decide(data, direction, all(t["testable"] for t in tests),
+                      all(p_below(t, THRESHOLDS[4]) for t in tests))
     return verdict, "aware - unaware share per participant: " + ", ".join(parts)
 
 
@@ -178,7 +179,7 @@ def _claim5(s: dict[str, Any]) -> tuple[str, str]:
             f" 1% (allowed {allowed[m]}; 95% upper bound of that share {_pct(bound)}), largest "
             f"{_pct(e[m]['max_share'])}")
     text = "; ".join(parts)
-    return _decide(data, True, True, passed), "BRAKE at start/mid: " + text
+    return decide(data, True, True, passed), "BRAKE at start/mid: " + text
 
 
 def early_brake_allowed(participants: int) -> int:
@@ -192,7 +193,7 @@ def _claim6(s: dict[str, Any]) -> tuple[str, str]:
     summary = c["aware_minus_unaware"]["summary"]
     data = int(summary["n"]) >= 1
     if one["testable"]:
-        passed = not _p_below(one, THRESHOLDS[6])
+        passed = not p_below(one, THRESHOLDS[6])
     else:  # every difference the same (e.g. no crashes at all): not higher iff it is <= 0
         passed = data and summary["mean"] is not None and summary["mean"] <= 0
     text = (
@@ -201,7 +202,7 @@ def _claim6(s: dict[str, Any]) -> tuple[str, str]:
         f"{_num(_scale(summary['ci_high']), '+.2f')}]; one-sided paired t p = "
         f"{_p(one['p_value'])}"
     )
-    return _decide(data, True, True, passed), text
+    return decide(data, True, True, passed), text
 
 
 def _scale(x: float | None) -> float | None:
@@ -222,18 +223,18 @@ def _claim7(s: dict[str, Any]) -> tuple[str, str]:
     text = (f"{len(significant)} of 12 paired tests with Holm p < 0.05 (smallest unadjusted p "
             f"= {_p(smallest)}, adjusted {_p(fam['smallest_adjusted_p'])})"
             + (": " + ", ".join(significant) if significant else "") + f"; {power}")
-    return _decide(data, True, True, data and not significant), text
+    return decide(data, True, True, data and not significant), text
 
 
 def _claim8(s: dict[str, Any]) -> tuple[str, str]:
     (data, direction, testable, significant), text = more.claim8_participant(
         s, by_music(s, 8, "participant"))
-    return _decide(data, direction, testable, significant), text
+    return decide(data, direction, testable, significant), text
 
 
 def _claim9(s: dict[str, Any]) -> tuple[str, str]:
     data, none, text, _ = more.claim9_participant(s)
-    return _decide(data, True, True, none), text
+    return decide(data, True, True, none), text
 
 
 DECIDERS: dict[int, Callable[[dict[str, Any]], tuple[str, str]]] = {

@@ -15,7 +15,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 
-from moodcross.analysis.claims import format_p
+from moodcross.analysis.formatting import format_p
 
 COLORS = {
     "explore": "#9e9e9e",
