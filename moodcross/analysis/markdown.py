@@ -9,48 +9,11 @@ from __future__ import annotations
 from typing import Any
 
 from moodcross.analysis.formatting import format_num as fn
-from moodcross.analysis.formatting import format_p
-from moodcross.analysis.style import ACTIONS, FIGURE_FILES, LABELS, MODELS, MOODS, PHASES
-
-
-def fp(p: float | None) -> str:
-    return format_p(p, ".2e")
-
-
-def pct(x: float | None, fmt: str = ".1f") -> str:
-    return "n/a" if x is None else format(100 * x, fmt) + "%"
-
-
-def table(header: list[str], rows: list[list[str]]) -> str:
-    lines = ["| " + " | ".join(header) + " |", "|" + "|".join(" --- " for _ in header) + "|"]
-    lines += ["| " + " | ".join(str(c).replace("|", "/") for c in r) + " |" for r in rows]
-    return "\n".join(lines)
-
-
-def test_row(label: str, t: dict[str, Any]) -> list[str]:
-    if not t["testable"]:
-        return [label, t["test"], "not testable", t["reason"], "n/a"]
-    return [
-        label,
-        t["test"],
-        fn(t["statistic"], ".3f"),
-        fp(t["p_value"]),
-        f"{fn(t['effect_size'], '.3f')} ({t['effect_size_name']})",
-    ]
-
-
-TEST_HEADER = ["comparison", "test", "statistic", "p", "effect size"]
-
-
-def desc_cell(d: dict[str, Any]) -> str:
-    if d["mean"] is None:
-        return "n/a (n = 0)"
-    se = f" +/- {d['se']:.2f}" if d["se"] is not None else ""
-    return f"{d['mean']:.2f}{se} (n = {d['n']})"
-
-
-def figure(key: str, alt: str) -> str:
-    return f"![{alt}]({FIGURE_FILES[key]})"
+from moodcross.analysis.formatting import format_pct as pct
+from moodcross.analysis.markdown_how import claims_section, how_section
+from moodcross.analysis.markdown_participant import drift_text, render_participant
+from moodcross.analysis.markdown_tables import TEST_HEADER, desc_cell, figure, fp, table, test_row
+from moodcross.analysis.style import ACTIONS, LABELS, MODELS, MOODS, PHASES
 
 
 def _run(s: dict[str, Any]) -> str:
@@ -281,10 +244,6 @@ READING = (
 
 def render(s: dict[str, Any]) -> str:
     """The whole report.md."""
-    # imported here: that module builds on this one's helpers
-    from moodcross.analysis.markdown_how import claims_section, how_section
-    from moodcross.analysis.markdown_participant import drift_text, render_participant
-
     parts = [
         "# moodcross report",
         "A rerun of Liebman & Stone's music-aware AV study; how every number is computed is "

@@ -6,7 +6,7 @@ from typing import Any
 
 from moodcross.analysis.formatting import format_num as fn
 from moodcross.analysis.formatting import format_p
-from moodcross.analysis.markdown import table
+from moodcross.analysis.markdown_tables import table
 from moodcross.analysis.verdicts import ORDER
 
 TRUST = (

@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 from moodcross.analysis.formatting import format_num as fn
-from moodcross.analysis.markdown import TEST_HEADER, figure, fp, table, test_row
+from moodcross.analysis.markdown_tables import TEST_HEADER, figure, fp, table, test_row
 from moodcross.analysis.style import ACTIONS, LABELS, MODELS, MOODS, PHASES
 
 
