@@ -12,6 +12,7 @@ import pytest
 from statsmodels.stats.power import TTestIndPower
 
 from moodcross.analysis import study as analysis
+from moodcross.analysis.frames import PHASE_PAIRS
 from moodcross.analysis.load import load_run
 from moodcross.analysis.power import power_analysis, robustness, subsample_size
 from moodcross.analysis.synth import SynthEffects, write_synthetic_run
@@ -364,5 +365,5 @@ def test_summary_table_from_strings_and_numbers():
 
 def test_all_phase_pairs_covered():
     assert set(itertools.combinations(("explore", "unaware", "aware"), 2)) == set(
-        analysis.PHASE_PAIRS
+        PHASE_PAIRS
     )

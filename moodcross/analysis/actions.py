@@ -11,10 +11,9 @@ from typing import Any
 
 import pandas as pd
 
+from moodcross.analysis.frames import LEARNED
 from moodcross.analysis.load import ACTIONS, MOODS
 from moodcross.analysis.stats import chi_square, proportion, wilson
-
-LEARNED = ("unaware", "aware")
 
 
 def _table(by_model: dict[str, dict[str, int]]) -> list[list[int]]:

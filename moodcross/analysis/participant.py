@@ -22,11 +22,11 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from moodcross.analysis.actions import LEARNED, with_mood
+from moodcross.analysis.actions import with_mood
+from moodcross.analysis.frames import LEARNED, PHASE_PAIRS, completed, exploitation
 from moodcross.analysis.load import ACTIONS, MOODS, PHASES, RunData
 from moodcross.analysis.paired import mean_ci, mixed_model, paired
 from moodcross.analysis.stats import ALPHA
-from moodcross.analysis.study import PHASE_PAIRS, completed, exploitation
 
 POWER = 0.8
 EARLY_POINTS = ("start", "mid")

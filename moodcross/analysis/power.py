@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from moodcross.analysis.frames import completed
 from moodcross.analysis.stats import ALPHA, two_sample
 
 POWER = 0.8
@@ -111,7 +112,7 @@ def subsample_size(n_participants: int) -> int:
 
 
 def core_test(trials: pd.DataFrame) -> dict[str, Any]:
-    done = trials[(trials["crashed"] == 0) & trials["av_time"].notna()]
+    done = completed(trials)
     unaware = done.loc[done["phase"] == "unaware", "av_time"].to_numpy(dtype=float)
     aware = done.loc[done["phase"] == "aware", "av_time"].to_numpy(dtype=float)
     return two_sample(unaware, aware)

@@ -21,9 +21,12 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from moodcross.analysis.actions import LEARNED, action_frequencies, early_brake, with_mood
+from moodcross.analysis.actions import action_frequencies, early_brake, with_mood
+from moodcross.analysis.frames import PHASE_PAIRS, completed, exploitation
 from moodcross.analysis.load import MOODS, PHASES, ReportError, RunData
+from moodcross.analysis.participant import participant_level
 from moodcross.analysis.power import power_analysis, robustness
+from moodcross.analysis.provenance import human_effect, provenance, session_length
 from moodcross.analysis.stats import (
     chi_square,
     describe,
@@ -32,19 +35,6 @@ from moodcross.analysis.stats import (
     proportion,
     two_sample,
 )
-
-PHASE_PAIRS = (("explore", "unaware"), ("explore", "aware"), ("unaware", "aware"))
-
-
-def completed(trials: pd.DataFrame) -> pd.DataFrame:
-    """Trials with a completion time: the AV finished and did not crash."""
-    return trials[(trials["crashed"] == 0) & trials["av_time"].notna()]
-
-
-def exploitation(trials: pd.DataFrame) -> pd.DataFrame:
-    """Exploitation trials with a `model` column (= phase)."""
-    rows = trials[trials["phase"].isin(LEARNED)]
-    return rows.assign(model=rows["phase"])
 
 
 def _values(frame: pd.DataFrame, column: str, **where: str) -> np.ndarray:
@@ -246,9 +236,6 @@ def run_summary(run: RunData) -> dict[str, Any]:
 
 def analyse(run: RunData) -> dict[str, Any]:
     """All statistics of the report (everything in stats.json except `claims` and `figures`)."""
-    from moodcross.analysis.participant import participant_level  # it builds on this module
-    from moodcross.analysis.provenance import human_effect, provenance, session_length
-
     trials, decisions = run.trials, run.decisions
     phases = phase_tests(trials)
     return {
