@@ -28,8 +28,10 @@ What the study draws today (moodcross.session): `driver-traits` for the particip
 traits; `env` per trial, which seeds `CrossingEnv.reset` and so the mood, the BRAKE waits,
 the driver's per-trial noise and SUMO's --seed (all from the env's own generator, as
 gymnasium asks); `agent-init`, which seeds `LearnerPair` and so its initial weights, replay
-samples and random actions (three streams split inside av_agent). The other codes are
-reserved for callers that want those streams separately; they keep their numbers.
+samples and random actions (three streams split inside av_agent). The report's robustness
+check (moodcross.analysis.power) draws its subsample i from `subsample` with extra key i. The
+other codes are reserved for callers that want those streams separately; they keep their
+numbers.
 """
 
 from __future__ import annotations

@@ -16,6 +16,7 @@ from moodcross.analysis.frames import PHASE_PAIRS
 from moodcross.analysis.load import load_run
 from moodcross.analysis.power import power_analysis, robustness, subsample_size
 from moodcross.analysis.synth import SynthEffects, write_synthetic_run
+from moodcross.seeds import study_stream
 
 NAN = float("nan")
 
@@ -305,6 +306,14 @@ def test_robustness_seeded_and_counts_reproductions(planted_run):
     assert a["reproduced"] == sum(bool(r["reproduced"]) for r in a["runs"])
     other = robustness(run.trials, 8)
     assert [r["participants"] for r in other["runs"]] != [r["participants"] for r in a["runs"]]
+
+
+def test_robustness_draws_subsample_i_from_the_keyed_subsample_stream(planted_run):
+    trials = load_run(planted_run).trials
+    ids = np.array(sorted(trials["participant"].unique()))
+    draws = [study_stream(7, "subsample", i).choice(ids, 6, replace=False) for i in range(10)]
+    expected = [sorted(int(p) for p in draw) for draw in draws]
+    assert [r["participants"] for r in robustness(trials, 7)["runs"]] == expected
 
 
 def test_robustness_whole_set_and_single_participant():

@@ -8,10 +8,11 @@ Core result: the aware model's completion time is shorter than the unaware model
   number divided by the trials each participant gives one model (derived from the data: mean
   count of trial rows per participant per exploitation model; 48 in the paper's protocol).
 - Robustness: the core test (Welch t-test and Mann-Whitney U) repeated on 10 random subsamples
-  of 16 participants drawn without replacement by ``numpy.random.default_rng(seed)`` (seed from
-  config.toml). A subsample reproduces iff the aware mean is lower and both p < 0.05. With 16
-  or fewer participants the subsample size is round(16/22 * N), at least 2 (a proper subset
-  where possible).
+  of 16 participants drawn without replacement, subsample i (0-9) from the study's keyed
+  stream ``moodcross.seeds.study_stream(seed, "subsample", i)`` (seed from config.toml; one
+  stream per draw, so a draw never depends on how many came before it). A subsample
+  reproduces iff the aware mean is lower and both p < 0.05. With 16 or fewer participants the
+  subsample size is round(16/22 * N), at least 2 (a proper subset where possible).
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ import pandas as pd
 
 from moodcross.analysis.frames import completed
 from moodcross.analysis.stats import ALPHA, two_sample
+from moodcross.seeds import study_stream
 
 POWER = 0.8
 SUBSAMPLES = 10
@@ -137,7 +139,8 @@ def robustness(trials: pd.DataFrame, seed: int) -> dict[str, Any]:
         "subsample_size": k,
         "participants": int(len(ids)),
         "seed": seed,
-        "rng": "numpy.random.default_rng(seed).choice(participants, size, replace=False)",
+        "rng": ("moodcross.seeds.study_stream(seed, 'subsample', i).choice(participants, "
+                "size, replace=False) for subsample i = 0-9"),
         "rule": "reproduced iff aware mean < unaware mean, Welch p < 0.05, Mann-Whitney p < 0.05",
         "note": "",
         "runs": [],
@@ -156,9 +159,8 @@ def robustness(trials: pd.DataFrame, seed: int) -> dict[str, Any]:
             f"= {k} instead of 16"
         )
     out["subsample_size"] = k
-    rng = np.random.default_rng(seed)
-    for _ in range(SUBSAMPLES):
-        chosen = np.sort(rng.choice(ids, size=k, replace=False))
+    for i in range(SUBSAMPLES):
+        chosen = np.sort(study_stream(seed, "subsample", i).choice(ids, size=k, replace=False))
         tests = core_test(trials[trials["participant"].isin(chosen)])
         out["runs"].append(
             {
