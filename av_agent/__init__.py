@@ -1,8 +1,16 @@
 """The DQN autonomous vehicle: Q-networks, whole-trial replay memory, targets, learners.
 
 Imports torch and numpy only, never SUMO or the rest of the project: the agent sees raw
-observation vectors (see ``av_agent.config`` for the layout) and integer actions.
+observation vectors (``av_agent.observation`` names their fields) and integer actions.
+
+The learner, memory and targets (and with them torch) load on first use, so the env can
+take the observation's field names from ``av_agent.observation`` without importing torch.
 """
+
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
 
 from av_agent.config import (
     DEFAULT_OBS_SCALE,
@@ -13,11 +21,26 @@ from av_agent.config import (
     AgentConfig,
     AgentError,
 )
-from av_agent.learner import LearnerPair
-from av_agent.memory import Batch, TrialMemory
-from av_agent.targets import mc_targets, td_targets
+
+if TYPE_CHECKING:
+    from av_agent.learner import LearnerPair
+    from av_agent.memory import Batch, TrialMemory
+    from av_agent.targets import mc_targets, td_targets
+
+_LAZY = {"LearnerPair": "av_agent.learner", "Batch": "av_agent.memory",
+         "TrialMemory": "av_agent.memory", "mc_targets": "av_agent.targets",
+         "td_targets": "av_agent.targets"}
 
 __all__ = [
     "DEFAULT_OBS_SCALE", "MODELS", "N_ACTIONS", "OBS_SIZE", "Action", "AgentConfig",
     "AgentError", "Batch", "LearnerPair", "TrialMemory", "mc_targets", "td_targets",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'av_agent' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value

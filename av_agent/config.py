@@ -1,21 +1,8 @@
 """The agent's settings, its actions and its one error class.
 
-Observation layout (raw float32, 9 values, in this order; the music-unaware model reads the
-first 8):
-
-====  ===================  =====================================================
-idx   name                 meaning
-====  ===================  =====================================================
-0     av_pos               m, signed distance along the AV route to the conflict point
-1     human_pos            m, signed distance along the human route to the conflict point
-2     av_speed             m/s
-3     human_speed          m/s
-4     elapsed              s since the trial started
-5     av_reached_end       0/1
-6     human_reached_end    0/1
-7     crashed              0/1
-8     music                1 = happy, 0 = sad (music-aware model only)
-====  ===================  =====================================================
+The observation the agent reads (raw float32, 9 values; the music-unaware model reads the
+first 8) is laid out in ``av_agent.observation``, which names its fields once for the env
+and the agent.
 """
 
 from __future__ import annotations
@@ -25,8 +12,9 @@ from dataclasses import asdict, dataclass
 from enum import IntEnum
 from typing import Any
 
-OBS_SIZE = 9
-UNAWARE_INPUTS = 8
+# the rest of av_agent imports both from here
+from av_agent.observation import OBS_SIZE, UNAWARE_INPUTS  # noqa: F401
+
 N_ACTIONS = 3
 MODELS = ("unaware", "aware")
 TARGETS = ("q", "mc", "td")
