@@ -8,24 +8,32 @@ from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
-from gymnasium.error import ClosedEnvironmentError, InvalidAction, ResetNeeded
+from gymnasium.error import ClosedEnvironmentError, ResetNeeded
 
 from drivers.base import Mood
 from drivers.registry import load_driver, make_driver
 from sumo_net.arguments import check_bool, check_network, check_params, check_seed, check_str
+from sumo_net.copies import copy_arguments, rebuild
 from sumo_net.env_worker import RemoteTrial, open_trial
 from sumo_net.errors import NetworkError
 from sumo_net.spec import NetworkSpec
-from sumo_net.trial import (
+from sumo_net.task import (
     ACTIONS,
     BRAKE,
-    BRAKE_WAIT,
-    BRAKE_WAIT_FROM,
     FAST,
+    OBSERVATION,
+    REWARD_MODES,
     SLOW,
-    check_brake_wait_from,
-    network_spec,
+    EpisodeReward,
+    action_index,
+    check_reward_mode,
+    mood_option,
+    observation,
+    observation_scale,
+    observation_space,
 )
+from sumo_net.timing import BRAKE_WAIT
+from sumo_net.trial import BRAKE_WAIT_FROM, check_brake_wait_from, network_spec
 from sumo_net.world import Snapshot
 
 if TYPE_CHECKING:
@@ -34,10 +42,6 @@ if TYPE_CHECKING:
 __all__ = ["ACTIONS", "BRAKE", "BRAKE_WAIT", "BRAKE_WAIT_FROM", "FAST", "OBSERVATION",
            "REWARD_MODES", "SLOW", "CrossingEnv", "observation_scale"]
 
-OBSERVATION = ("av_pos", "human_pos", "av_speed", "human_speed", "time", "av_done",
-               "human_done", "crashed", "happy")
-REWARD_MODES = ("episodic", "dense")
-RESET_OPTIONS = ("mood",)
 StepListener = Callable[["CrossingEnv", Snapshot], None]
 
 
@@ -177,9 +181,7 @@ class CrossingEnv(gym.Env):
             "simulation": simulation, "av_route": av_route, "human_route": human_route,
             "junction": junction}
         check_brake_wait_from(brake_wait_from)
-        if reward_mode not in REWARD_MODES:
-            raise NetworkError(f"reward_mode must be one of {', '.join(REWARD_MODES)} "
-                               f"(got {reward_mode!r})")
+        check_reward_mode(reward_mode)
         modes = self.metadata["render_modes"]
         if render_mode is not None and render_mode not in modes:
             raise NetworkError(f"render_mode must be None or one of {', '.join(modes)} "
@@ -231,8 +233,8 @@ class CrossingEnv(gym.Env):
         if self._remote:
             self._np_random = self._trial.rng
         self.mood = Mood(mood)
-        self._happy = 1.0 if self.mood is Mood.HAPPY else 0.0
-        self._snap, self._point, self._paid = snap, "start", 0.0
+        self._snap, self._point = snap, "start"
+        self._reward = EpisodeReward(self.reward_mode, ("av",))
         self._last_action: tuple[str, str] | None = None
         if self.render_mode == "rgb_array_list":
             self._frames = [self._draw(snap)]
@@ -263,15 +265,9 @@ class CrossingEnv(gym.Env):
         over = snap.over
         if over:
             info["summary"] = summary = summary or self._trial.summary()
-            reward = summary["reward"] - self._paid if self.reward_mode == "dense" \
-                else summary["reward"]
-        elif self.reward_mode == "dense":
-            # a step ends early only at a decision point, while the AV still drives: the AV's
-            # time so far is the trial's time; the last step settles the rest
-            reward = before.time - snap.time
-            self._paid += reward
+            reward = self._reward.end(summary, snap, self.spec_net.timeout_penalty)["av"]
         else:
-            reward = 0.0
+            reward = self._reward.step(before, snap)["av"]
         return self._observe(snap), reward, over, False, info
 
     def render(self):
@@ -345,7 +341,7 @@ class CrossingEnv(gym.Env):
         self._window.show(self._draw(snap), self.metadata["render_fps"])
 
     def _observe(self, s: Snapshot) -> np.ndarray:
-        return observation(s, self._happy, self._box)
+        return observation(s, self.mood.value, self._box)
 
     def __reduce__(self) -> tuple[Any, ...]:
         # A copy never shares this env's simulation (libsumo's one per process, or a worker
@@ -358,83 +354,3 @@ class CrossingEnv(gym.Env):
         # also closes the window; the simulation itself is freed by the finalizer
         if not getattr(self, "_closed", True):
             self.close()
-
-
-def copy_arguments(args: Mapping[str, Any]) -> dict[str, Any]:
-    """Constructor arguments for a copy: "local" would fail in the process that holds the
-    original, so a copy's simulation is placed as "auto" places it."""
-    out = dict(args)
-    if out.get("simulation") == "local":
-        out["simulation"] = "auto"
-    return out
-
-
-def rebuild(cls: type, kwargs: dict[str, Any], env_spec: Any = None) -> Any:
-    env = cls(**kwargs)
-    if env_spec is not None:
-        env.spec = env_spec  # what gym.make set on the original
-    return env
-
-
-def observation(s: Snapshot, happy: float, box: gym.spaces.Box) -> np.ndarray:
-    """The observation vector (see the table in `CrossingEnv`), 8 or 9 values as `box`."""
-    values = [s.av_pos, s.human_pos, s.av_speed, s.human_speed, s.time,
-              float(s.av_done), float(s.human_done), float(s.crashed), happy]
-    obs = np.asarray(values[:box.shape[0]], dtype=np.float32)
-    return np.clip(obs, box.low, box.high)
-
-
-def observation_space(spec: NetworkSpec, music_aware: bool) -> gym.spaces.Box:
-    low, high = _bounds(spec)
-    n = 9 if music_aware else 8
-    return gym.spaces.Box(low[:n], high[:n], dtype=np.float32)
-
-
-def action_index(action: Any, names: tuple[str, ...] = ACTIONS) -> int:
-    """The action as an int index of `names`, or `InvalidAction` naming what was given (never
-    coerced: floats, bools, strings and arrays other than 0-d integer ones are refused)."""
-    given = action
-    named = [f"{k} ({name})" for k, name in enumerate(names)]
-    choices = ", ".join(named[:-1]) + " or " + named[-1]
-    if isinstance(action, np.ndarray):
-        if action.shape != ():
-            raise InvalidAction(f"action must be one integer {choices} "
-                                f"(got an array of shape {action.shape})")
-        action = action[()]
-    if isinstance(action, bool | np.bool_) or not isinstance(action, int | np.integer):
-        raise InvalidAction(f"action must be an integer {choices} "
-                            f"(got {given!r} of type {type(given).__name__})")
-    if not 0 <= action < len(names):
-        raise InvalidAction(f"action must be {choices} (got {action})")
-    return int(action)
-
-
-def mood_option(options: dict[str, Any] | None) -> str | None:
-    """The `mood` of reset options (None: draw it); unknown keys raise `ValueError`."""
-    if options is None:
-        return None
-    if not isinstance(options, Mapping):
-        raise ValueError(f"reset options must be a dict (got {type(options).__name__})")
-    unknown = sorted(set(options) - set(RESET_OPTIONS))
-    if unknown:
-        raise ValueError(f"unknown reset option {', '.join(map(repr, unknown))}; valid: "
-                         f"{', '.join(map(repr, RESET_OPTIONS))}")
-    mood = options.get("mood")
-    return None if mood is None else Mood.parse(mood).value
-
-
-def _bounds(spec: NetworkSpec) -> tuple[np.ndarray, np.ndarray]:
-    av, hu = spec.av_path, spec.human_path
-    low = np.array([-spec.av_conflict, -spec.human_conflict, 0.0, -spec.human.max_speed, 0.0,
-                    0, 0, 0, 0], dtype=np.float32)
-    high = np.array([av.length - spec.av_conflict, hu.length - spec.human_conflict,
-                     spec.av.max_speed, spec.human.max_speed, spec.max_trial_time, 1, 1, 1, 1],
-                    dtype=np.float32)
-    return low, high
-
-
-def observation_scale(spec: NetworkSpec) -> tuple[float, ...]:
-    """Fixed per-feature scales for a Q-network's inputs: positions by route length, speeds
-    by max speed, time by max trial time, flags by 1 (never running statistics)."""
-    return (spec.av_path.length, spec.human_path.length, spec.av.max_speed,
-            spec.human.max_speed, spec.max_trial_time, 1.0, 1.0, 1.0, 1.0)

@@ -23,7 +23,6 @@ from the same arguments, to be reset) work as for `CrossingEnv`.
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -32,25 +31,26 @@ from gymnasium import spaces
 from gymnasium.error import ClosedEnvironmentError, ResetNeeded
 from pettingzoo import ParallelEnv
 
-from drivers.base import BRAKE as HUMAN_BRAKE
-from drivers.base import DriverCommand
 from sumo_net.arguments import check_bool, check_network, check_speed, check_str
-from sumo_net.env import (
-    REWARD_MODES,
-    action_index,
-    copy_arguments,
-    mood_option,
-    observation,
-    observation_space,
-    rebuild,
-)
+from sumo_net.copies import copy_arguments, rebuild
 from sumo_net.env_worker import RemoteTrial, open_trial
 from sumo_net.errors import NetworkError
 from sumo_net.spec import NetworkSpec
-from sumo_net.trial import ACTIONS, car_reward, network_spec
+from sumo_net.task import (
+    ACTIONS,
+    HUMAN_ACTIONS,
+    EpisodeReward,
+    action_index,
+    check_reward_mode,
+    human_commands,
+    mood_option,
+    observation,
+    observation_space,
+)
+from sumo_net.trial import network_spec
 from sumo_net.world import Snapshot
 
-HUMAN_ACTIONS = ("FORWARD", "REVERSE", "BRAKE")
+AGENTS = ("av", "human")
 
 
 class CrossingParallelEnv(ParallelEnv):
@@ -75,9 +75,7 @@ class CrossingParallelEnv(ParallelEnv):
             "brake_wait_from": brake_wait_from, "render_mode": render_mode,
             "simulation": simulation, "av_route": av_route, "human_route": human_route,
             "junction": junction}
-        if reward_mode not in REWARD_MODES:
-            raise NetworkError(f"reward_mode must be one of {', '.join(REWARD_MODES)} "
-                               f"(got {reward_mode!r})")
+        check_reward_mode(reward_mode)
         if render_mode not in (None, "rgb_array"):
             raise NetworkError(f"render_mode must be None or 'rgb_array' (got {render_mode!r})")
         self.spec_net = spec = network_spec(network, av_route, human_route, junction)
@@ -86,9 +84,8 @@ class CrossingParallelEnv(ParallelEnv):
         top = spec.human.max_speed
         speed = top if forward_speed is None else check_speed("forward_speed", forward_speed, top)
         back = check_speed("reverse_speed", reverse_speed, top)  # a magnitude: never < 0
-        self._commands = (DriverCommand.forward(speed), DriverCommand.reverse(back),
-                          HUMAN_BRAKE)
-        self.possible_agents = ["av", "human"]
+        self._commands = human_commands(speed, back)
+        self.possible_agents = list(AGENTS)
         self.agents: list[str] = []
         box = observation_space(spec, music_aware)
         self._box = box
@@ -111,21 +108,16 @@ class CrossingParallelEnv(ParallelEnv):
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None):
         if self._trial is None:
             raise ClosedEnvironmentError("reset() called after close()")
-        options = dict(options or {})
-        unknown = sorted(set(options) - {"mood"})
-        if unknown:  # refusing them would fail pettingzoo's own API test, which passes one
-            warnings.warn(f"unknown reset option {', '.join(map(repr, unknown))} ignored; "
-                          "valid: 'mood'", stacklevel=2)
-        mood = mood_option({"mood": options["mood"]} if "mood" in options else None)
+        # unknown options are warned about, not refused: pettingzoo's own API test passes one
+        mood = mood_option(options, unknown="warn")
         if seed is not None or self._rng is None:
             self._rng = np.random.default_rng(seed)
         snap, mood, _ = self._trial.reset(self._rng, mood, seed is not None)
         if self._remote:
             self._rng = self._trial.rng
-        self._happy = 1.0 if mood == "happy" else 0.0
         self._mood = mood
         self._snap, self._point, self._decision = snap, "start", True
-        self._paid = {"av": 0.0, "human": 0.0}
+        self._reward = EpisodeReward(self.reward_mode, AGENTS)
         self._last_action: tuple[str, str] | None = None
         self.agents = list(self.possible_agents)
         obs = self._observe(snap)
@@ -157,12 +149,14 @@ class CrossingParallelEnv(ParallelEnv):
         if self._decision:
             self._point = point
         over = snap.over
-        summary = self._trial.summary() if over else None
-        rewards = self._rewards(before, snap, summary)
         infos = self._infos(snap)
-        if summary is not None:
+        if over:
+            summary = self._trial.summary()
+            rewards = self._reward.end(summary, snap, self.spec_net.timeout_penalty)
             for a in self.agents:
                 infos[a]["summary"] = summary
+        else:
+            rewards = self._reward.step(before, snap)
         obs = self._observe(snap)
         agents = self.agents
         result = ({a: obs for a in agents}, rewards, {a: over for a in agents},
@@ -198,28 +192,9 @@ class CrossingParallelEnv(ParallelEnv):
     # -- internals ---------------------------------------------------------------------------
 
     def _observe(self, snap: Snapshot) -> np.ndarray:
-        return observation(snap, self._happy, self._box)
+        return observation(snap, self._mood, self._box)
 
     def _infos(self, snap: Snapshot) -> dict[str, dict[str, Any]]:
         av = {"decision": self._decision, "point": self._point if self._decision else None,
               "timed_out": snap.timed_out}
         return {"av": av, "human": {"timed_out": snap.timed_out}}
-
-    def _rewards(self, before: Snapshot, snap: Snapshot,
-                 summary: dict[str, Any] | None) -> dict[str, float]:
-        if summary is None:
-            if self.reward_mode == "episodic":
-                return {"av": 0.0, "human": 0.0}
-            dt = before.time - snap.time
-            rewards = {"av": 0.0 if before.av_done else dt,
-                       "human": 0.0 if before.human_done else dt}
-            for a, r in rewards.items():
-                self._paid[a] += r
-            return rewards
-        totals = {agent: car_reward(summary[f"{agent}_time"], snap.time, snap.crashed,
-                                    summary[f"{agent}_timed_out"],
-                                    self.spec_net.timeout_penalty)
-                  for agent in ("av", "human")}
-        if self.reward_mode == "dense":
-            return {a: totals[a] - self._paid[a] for a in totals}
-        return totals

@@ -17,24 +17,16 @@ from drivers.base import Driver, DriverCommand, Mood
 from drivers.registry import load_driver, make_driver
 from sumo_net.errors import NetworkError
 from sumo_net.spec import NetworkSpec, load_network
+from sumo_net.task import ACTIONS, BRAKE, FAST, SLOW, car_reward, target_speeds
 from sumo_net.timing import BRAKE_WAIT
 from sumo_net.world import Snapshot, World
 
-ACTIONS = ("FAST", "SLOW", "BRAKE")
-FAST, SLOW, BRAKE = range(3)
+__all__ = ["ACTIONS", "BRAKE", "BRAKE_WAIT", "BRAKE_WAIT_FROM", "FAST", "PARKED", "SLOW",
+           "Trial", "car_reward", "check_brake_wait_from", "network_spec"]
+
 # When the 3-5 s wait after a BRAKE starts: "stop" (once the AV has stopped, the paper's "after
 # waiting": docs/design.md) or "command" (from the BRAKE command itself).
 BRAKE_WAIT_FROM = ("stop", "command")
-CRASH_PENALTY = 100.0  # the paper's r = -t - 100 * crashed
-
-
-def car_reward(finish_time: float | None, elapsed: float, crashed: bool, timed_out: bool,
-               timeout_penalty: float) -> float:
-    """A car's episode reward: minus its completion time (the elapsed time if it did not
-    finish), minus the crash penalty, minus the timeout penalty if it was itself unfinished
-    at the limit."""
-    t = finish_time if finish_time is not None else elapsed
-    return -t - CRASH_PENALTY * float(crashed) - timeout_penalty * float(timed_out)
 PARKED = DriverCommand.forward(0.0)
 
 SnapListener = Callable[[Snapshot], None]
@@ -81,7 +73,7 @@ class Trial:
         if driver_seed is not None:
             self.driver = make_driver(driver, self._driver_params,
                                       np.random.default_rng(driver_seed))
-        self._speeds = (spec.fast_speed, spec.slow_speed, 0.0)
+        self._speeds = target_speeds(spec)
         self.rng = np.random.default_rng()
         self.world = World(spec)  # last: nothing above holds a simulation
 
