@@ -1,9 +1,10 @@
-"""Find driver factories by name.
+"""Find driver factories by name, or take one as a value.
 
 A driver is named either by an entry point in the `moodcross.drivers` group (the built-ins
 are registered there exactly like third-party plugins) or by a `package.module:factory`
-string, which needs no installation. A factory is called as `factory(params, rng)` and
-returns a `Driver` (see `drivers.base`).
+string, which needs no installation; or the factory itself is passed (a value such as
+`drivers.human.LiveHuman(source)`, which carries what a name cannot). A factory is called as
+`factory(params, rng)` and returns a `Driver` (see `drivers.base`).
 """
 
 from __future__ import annotations
@@ -23,6 +24,10 @@ import numpy as np
 from drivers.base import Driver, DriverError, DriverFactory
 
 GROUP = "moodcross.drivers"
+
+DriverChoice = str | DriverFactory
+"""What a caller picks a driver with: an installed name, `package.module:factory`, or a
+factory."""
 
 
 def _entry_points() -> dict[str, importlib.metadata.EntryPoint]:
@@ -64,8 +69,19 @@ def describe(factory: object) -> str:
     return doc.strip().splitlines()[0].strip() if doc.strip() else ""
 
 
-def load_driver(name: str) -> DriverFactory:
-    """The factory for `name`: an installed driver name or `package.module:factory`."""
+def driver_label(driver: DriverChoice) -> str:
+    """How messages name a driver: its name, or a factory's `module:qualname`."""
+    if isinstance(driver, str):
+        return driver
+    named = driver if hasattr(driver, "__qualname__") else type(driver)
+    return f"{named.__module__}:{named.__qualname__}"
+
+
+def load_driver(name: DriverChoice) -> DriverFactory:
+    """The factory for `name`: an installed driver name or `package.module:factory`; a
+    factory given as a value is checked like a loaded one and returned."""
+    if callable(name) and not isinstance(name, str):
+        return _check_factory(driver_label(name), name)
     if not isinstance(name, str) or not name.strip():
         raise DriverError(f"a driver name must be a non-empty string (got {name!r})")
     name = name.strip()
@@ -90,23 +106,25 @@ def load_driver(name: str) -> DriverFactory:
     return _check_factory(f"{name} ({ep.value})", obj)
 
 
-def make_driver(name: str, params: Mapping[str, Any] | None, rng: np.random.Generator) -> Driver:
-    """Load `name`, build one participant's driver, and check it honours the contract."""
-    factory = load_driver(name)
+def make_driver(driver: DriverChoice, params: Mapping[str, Any] | None,
+                rng: np.random.Generator) -> Driver:
+    """Load `driver`, build one participant's driver, and check it honours the contract."""
+    factory = load_driver(driver)
+    name = driver_label(driver)
     try:
-        driver = factory(dict(params or {}), rng)
+        built = factory(dict(params or {}), rng)
     except DriverError:
         raise
     except (Exception, SystemExit) as exc:  # a plugin's bug still gets one line naming it
         raise DriverError(f"driver {name!r}: its factory raised {_describe_exc(exc)}") from exc
-    lacks = [m for m in ("reset", "act") if not callable(getattr(driver, m, None))]
+    lacks = [m for m in ("reset", "act") if not callable(getattr(built, m, None))]
     if lacks:
         raise DriverError(
-            f"driver {name!r}: its factory returned {type(driver).__name__}, which lacks "
+            f"driver {name!r}: its factory returned {type(built).__name__}, which lacks "
             f"{' and '.join(m + '()' for m in lacks)}; a Driver has reset(*, mood, rng) "
             f"and act(view)"
         )
-    return driver
+    return built
 
 
 def _describe_exc(exc: BaseException) -> str:

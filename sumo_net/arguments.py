@@ -51,6 +51,14 @@ def check_str(name: str, value: Any) -> str:
     return value
 
 
+def check_driver(name: str, value: Any) -> None:
+    """A driver's name or a driver factory (any callable; `drivers.registry` checks that it
+    can be called as `factory(params, rng)`)."""
+    if not isinstance(value, str) and not callable(value):
+        raise NetworkError(f"{name} must be a driver name or a driver factory (got "
+                           f"{_got(value)})")
+
+
 def check_network(value: Any) -> None:
     from sumo_net.spec import NetworkSpec
 

@@ -11,8 +11,15 @@ import numpy as np
 from gymnasium.error import ClosedEnvironmentError, ResetNeeded
 
 from drivers.base import Mood
-from drivers.registry import load_driver, make_driver
-from sumo_net.arguments import check_bool, check_network, check_params, check_seed, check_str
+from drivers.registry import DriverChoice, load_driver, make_driver
+from sumo_net.arguments import (
+    check_bool,
+    check_driver,
+    check_network,
+    check_params,
+    check_seed,
+    check_str,
+)
 from sumo_net.copies import copy_arguments, rebuild
 from sumo_net.env_worker import RemoteTrial, open_trial
 from sumo_net.errors import NetworkError
@@ -138,7 +145,10 @@ class CrossingEnv(gym.Env):
     - `av_route`, `human_route`: lists of edge IDs (`--av-route`, `--human-route`): needed
       by a bare `.net.xml`, else they replace the spec's routes.
     - `junction`: a junction ID (`--junction`): both routes picked to cross there instead.
-    - `driver`, `driver_params`: the human-driver plugin and its parameters (default `mood`).
+    - `driver`, `driver_params`: the human-driver plugin and its parameters (default `mood`):
+      a driver name (an entry point or "package.module:factory") or the factory itself,
+      `factory(params, rng) -> Driver` (e.g. `drivers.human.LiveHuman(source)`). A factory
+      for a worker env (and for copies) must pickle and be importable there (not `__main__`).
     - `music_aware`: observe the music flag (9 values) or not (8).
     - `driver_seed`: fixes the participant's traits (see above).
     - `render_mode`: None, "rgb_array", "rgb_array_list" or "human".
@@ -153,7 +163,7 @@ class CrossingEnv(gym.Env):
     def __init__(
         self,
         network: NetworkSpec | str | None = None,
-        driver: str = "mood",
+        driver: DriverChoice = "mood",
         driver_params: Mapping[str, Any] | None = None,
         music_aware: bool = True,
         driver_seed: int | None = None,
@@ -167,8 +177,9 @@ class CrossingEnv(gym.Env):
     ) -> None:
         self._closed = True  # until the simulation is open: close() and __del__ are no-ops
         check_network(network)
-        for name, value in (("driver", driver), ("brake_wait_from", brake_wait_from),
-                            ("reward_mode", reward_mode), ("simulation", simulation)):
+        check_driver("driver", driver)
+        for name, value in (("brake_wait_from", brake_wait_from), ("reward_mode", reward_mode),
+                            ("simulation", simulation)):
             check_str(name, value)
         check_params("driver_params", driver_params)
         music_aware = check_bool("music_aware", music_aware)

@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from drivers.registry import driver_label
 from sumo_net.errors import NetworkError
 from sumo_net.trial import Trial
 from sumo_net.world import Snapshot, WorldAlreadyOpen, open_world
@@ -42,6 +43,7 @@ def open_trial(simulation: str, **kwargs: Any) -> Trial | RemoteTrial:
         raise NetworkError(f"simulation must be one of {', '.join(SIMULATIONS)} "
                            f"(got {simulation!r})")
     if simulation == "worker" or (simulation == "auto" and open_world() is not None):
+        check_sendable(kwargs.get("driver"))
         return RemoteTrial(**kwargs)
     try:
         return Trial(**kwargs)
@@ -50,6 +52,28 @@ def open_trial(simulation: str, **kwargs: Any) -> Trial | RemoteTrial:
             "simulation='local' but another CrossingEnv (or World) is already open in this "
             "process, and libsumo runs one simulation per process: close it, or use "
             "simulation='auto' or 'worker' to run this env in a worker process") from None
+
+
+def check_sendable(driver: Any) -> None:
+    """A driver factory given as a value reaches a worker pickled, by reference: refuse, in
+    one line, one that cannot get there (a lambda, a closure, one defined in `__main__`, one
+    holding a live input), rather than let the worker die unpickling it."""
+    if driver is None or isinstance(driver, str):
+        return
+    label = driver_label(driver)
+    why = None
+    if label.startswith("__main__:"):
+        why = "it is defined in __main__, which a worker process does not import"
+    else:
+        try:
+            pickle.dumps(driver)
+        except Exception as exc:
+            why = f"it does not pickle ({type(exc).__name__}: {exc})"
+    if why is not None:
+        raise NetworkError(
+            f"driver {label!r} cannot be sent to this env's worker process: {why}; give it "
+            "by name ('package.module:factory' of a module a worker can import), or run the "
+            "env in this process (simulation='local', the process's first env)")
 
 
 class RemoteTrial:

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from drivers.base import Driver, DriverCommand, Mood
-from drivers.registry import load_driver, make_driver
+from drivers.registry import DriverChoice, load_driver, make_driver
 from sumo_net.errors import NetworkError
 from sumo_net.spec import NetworkSpec, load_network
 from sumo_net.task import ACTIONS, BRAKE, FAST, SLOW, car_reward, target_speeds
@@ -57,16 +57,17 @@ def check_brake_wait_from(value: str) -> None:
 class Trial:
     """The simulation of one env: opens this process's libsumo `World` (only one per process)."""
 
-    def __init__(self, spec: NetworkSpec, driver: str = "mood",
+    def __init__(self, spec: NetworkSpec, driver: DriverChoice = "mood",
                  driver_params: Mapping[str, Any] | None = None, driver_seed: int | None = None,
                  brake_wait_from: str = "stop") -> None:
+        """`driver`: the human driver's name or its factory (`drivers.registry`)."""
         check_brake_wait_from(brake_wait_from)
         # an unknown driver fails here, not at the first reset; kept, because a participant
         # may be drawn on every seeded reset and an entry-point lookup costs ~2 ms
         self._factory = load_driver(driver)
         self.spec = spec
         self.brake_wait_from = brake_wait_from
-        self._driver_name = driver
+        self._driver = driver
         self._driver_params = dict(driver_params or {})
         self.fixed_participant = driver_seed is not None
         self.driver: Driver | None = None
@@ -90,7 +91,7 @@ class Trial:
         # generator alike whether or not it draws a participant: same seed, same episode.
         traits_rng, trial_rng = rng.spawn(2)
         if self.driver is None:
-            self.driver = make_driver(self._driver_name, self._driver_params, traits_rng)
+            self.driver = make_driver(self._driver, self._driver_params, traits_rng)
         elif new_participant and not self.fixed_participant:
             # same factory and parameters as the first participant's (checked by make_driver)
             self.driver = self._factory(dict(self._driver_params), traits_rng)

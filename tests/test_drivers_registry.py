@@ -102,6 +102,20 @@ def test_bad_factory_strings_say_what_is_wrong(tmp_path, monkeypatch, spec, expe
     assert spec.split(":")[0] in str(err.value)
 
 
+def test_a_factory_given_as_a_value_is_checked_like_a_loaded_one():
+    assert registry.load_driver(make_mood_driver) is make_mood_driver
+    driver = registry.make_driver(make_mood_driver, {}, np.random.default_rng(0))
+    assert isinstance(driver, Driver)
+    with pytest.raises(DriverError, match=r"cannot be called as factory\(params, rng\)"):
+        registry.load_driver(lambda: None)
+    with pytest.raises(DriverError, match=r"driver 'tests.test_drivers_registry:_junk'.*lacks"):
+        registry.make_driver(_junk, {}, np.random.default_rng(0))
+
+
+def _junk(params, rng):
+    return object()
+
+
 def test_factory_returning_a_non_driver_is_refused(tmp_path, monkeypatch):
     _write_module(tmp_path, monkeypatch, "my_stopper_plugin", PLUGIN)
     with pytest.raises(DriverError, match=r"lacks reset\(\) and act\(\)"):

@@ -103,7 +103,7 @@ def test_bad_constructor_arguments(kwargs, message) -> None:
     ({"driver_seed": 1.5}, "driver_seed must be None or an integer >= 0 (got 1.5"),
     ({"driver_seed": True}, "driver_seed must be None or an integer >= 0 (got True"),
     ({"driver_seed": -1}, "driver_seed must be >= 0"),
-    ({"driver": 3}, "driver must be a string (got 3 of type int)"),
+    ({"driver": 3}, "driver must be a driver name or a driver factory (got 3 of type int)"),
     ({"driver_params": [("x", 1)]}, "driver_params must be None or a mapping"),
     ({"network": 3}, "network must be None, a NetworkSpec"),
     ({"reward_mode": None}, "reward_mode must be a string"),

@@ -9,8 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from drivers.mood import make_mood_driver
 from drivers.registry import available_drivers, load_driver
 from sumo_net.env import CrossingEnv
+from sumo_net.errors import NetworkError
 
 SLOW = 1  # a fixed AV policy: SLOW at every decision
 
@@ -111,6 +113,57 @@ def test_shipped_replay_example_drives_a_whole_trial() -> None:
     env = CrossingEnv(driver="replay")
     assert human_times(env, "happy", 1)  # the human car reaches the end of its route
     env.close()
+
+
+def test_a_factory_value_drives_as_its_name_does_in_process_and_in_a_worker() -> None:
+    by_name = CrossingEnv(driver="mood", driver_seed=3)
+    expected = human_times(by_name, "sad", 3)
+    for simulation in ("auto", "worker"):  # auto: a worker too, by_name holds this process's
+        env = CrossingEnv(driver=make_mood_driver, driver_seed=3, simulation=simulation)
+        assert env.simulation == "worker"
+        assert human_times(env, "sad", 3) == expected
+        env.close()
+    by_name.close()
+    local = CrossingEnv(driver=make_mood_driver, driver_seed=3)
+    assert local.simulation == "local" and human_times(local, "sad", 3) == expected
+    local.close()
+
+
+def test_a_factory_that_cannot_reach_a_worker_is_one_clear_error() -> None:
+    first = CrossingEnv()  # holds this process's simulation: the next env needs a worker
+    blind = load_driver("mood-blind")
+    with pytest.raises(NetworkError, match="cannot be sent to this env's worker process: it "
+                       "does not pickle"):
+        CrossingEnv(driver=lambda params, rng: blind(params, rng))
+    first.close()
+
+
+MAIN_FACTORY = """
+from drivers.mood import make_mood_driver
+from sumo_net.env import CrossingEnv
+from sumo_net.errors import NetworkError
+
+def mine(params, rng):
+    return make_mood_driver(params, rng)
+
+first = CrossingEnv(driver=mine)  # in-process: a factory of __main__ is fine here
+first.reset(seed=0)
+try:
+    CrossingEnv(driver=mine)
+except NetworkError as exc:
+    print(exc)
+first.close()
+"""
+
+
+def test_a_factory_of_main_is_refused_for_a_worker_by_name() -> None:
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", MAIN_FACTORY], check=True,
+                         capture_output=True, text=True).stdout
+    assert out.startswith("driver '__main__:mine' cannot be sent to this env's worker "
+                          "process: it is defined in __main__"), out
 
 
 PLUGIN = '''
