@@ -1,7 +1,8 @@
 """A person at the wheel: the `human` driver turns the paper's three controls (speed forward,
 reverse, brake) into driver commands, reading the current control from an *input source*.
 
-The source is a live keyboard or gamepad (`moodcross play` attaches one with `attach`) or a
+The source is a live keyboard or gamepad, handed over as a value: `LiveHuman(source)` is the
+driver factory to pass as an env's `driver` (`moodcross play` passes its window's), or a
 scripted timeline of key presses and releases (`ScriptedKeys`, the `--input` format, see
 docs/play.md). Like every driver this module imports nothing of SUMO, pygame or the rest of
 the project: key names are plain strings (pygame's `pygame.key.name` spelling).
@@ -53,15 +54,6 @@ class InputSource(Protocol):
     step with what the driver sees (a live source ignores it; a script reads its time)."""
 
     def control(self, view: DriverView) -> str | None: ...
-
-
-_attached: InputSource | None = None
-
-
-def attach(source: InputSource | None) -> None:
-    """Hand a live input source to the `human` drivers created from now on (None detaches)."""
-    global _attached
-    _attached = source
 
 
 class ScriptedKeys:
@@ -132,8 +124,8 @@ def _read_timeline(path: Path) -> tuple[tuple[float, str, str], ...]:
 
 @dataclass(frozen=True, slots=True)
 class HumanParams:
-    input: str = param("live", doc="'live' (the attached keyboard/gamepad) or a key "
-                                   "timeline CSV (time,key,event)")
+    input: str = param("live", doc="'live' (the keyboard/gamepad that `moodcross play` "
+                                   "gives) or a key timeline CSV (time,key,event)")
     top_speed: float = param(14.0, unit="m/s", low=0.1, high=60.0,
                              doc="speed that forward accelerates to (the car's max caps it)")
     reverse_speed: float = param(3.0, unit="m/s", low=0.1, high=10.0, doc="backing-up speed")
@@ -170,13 +162,33 @@ class HumanDriver:
 def make_human_driver(params: Mapping[str, Any], rng: np.random.Generator) -> HumanDriver:
     """A person drives: forward / reverse / brake from the keyboard, a gamepad or a key script.
 
-    Parameter `input`: 'live' (default; needs `moodcross play`, which attaches the window's
-    keyboard and gamepad) or a CSV timeline of key presses (docs/play.md).
+    Parameter `input`: 'live' (default; needs a live source, which `moodcross play` gives as
+    `LiveHuman(source)`) or a CSV timeline of key presses (docs/play.md).
     """
+    return _human(params, None)
+
+
+@dataclass(frozen=True)
+class LiveHuman:
+    """The `human` driver reading `source` (a keyboard, a gamepad), as a driver factory.
+
+    Pass it where a driver name goes (`CrossingEnv(driver=LiveHuman(keys))`): the source
+    travels with the value, so two envs can read two sources. An `input` timeline among the
+    parameters still takes precedence over the source.
+    """
+
+    source: InputSource
+
+    def __call__(self, params: Mapping[str, Any], rng: np.random.Generator) -> HumanDriver:
+        return _human(params, self.source)
+
+
+def _human(params: Mapping[str, Any], live: InputSource | None) -> HumanDriver:
     p = parse_params(HumanParams, params, driver="human")
     if p.input != "live":
         return HumanDriver(ScriptedKeys(Path(p.input)), p)
-    if _attached is None:
+    if live is None:
         raise DriverError("driver 'human' has no live input: run it through `moodcross play`, "
-                          "or give a key timeline with --driver-param input=FILE")
-    return HumanDriver(_attached, p)
+                          "give a key timeline with --driver-param input=FILE, or pass "
+                          "drivers.human.LiveHuman(source) as the driver")
+    return HumanDriver(live, p)

@@ -13,6 +13,7 @@ import numpy as np
 
 from av_agent import AgentConfig, LearnerPair
 from drivers.base import NonFiniteCommand
+from drivers.registry import DriverChoice
 from moodcross import seeds
 from moodcross.config import StudyConfig
 from moodcross.errors import MoodcrossError
@@ -42,8 +43,12 @@ def agent_config(config: StudyConfig, spec: NetworkSpec) -> AgentConfig:
                        obs_scale=observation_scale(spec), shared_init=a.shared_init)
 
 
-def make_env(config: StudyConfig, participant: int, spec: NetworkSpec) -> CrossingEnv:
-    return CrossingEnv(spec, driver=config.driver.name, driver_params=dict(config.driver.params),
+def make_env(config: StudyConfig, participant: int, spec: NetworkSpec,
+             driver: DriverChoice | None = None) -> CrossingEnv:
+    """The participant's env; `driver`, a factory (play's live human), replaces the config's
+    driver name."""
+    return CrossingEnv(spec, driver=config.driver.name if driver is None else driver,
+                       driver_params=dict(config.driver.params),
                        music_aware=True, brake_wait_from=config.brake_wait_from,
                        driver_seed=seeds.int_seed(config.seed, participant, "driver-traits"))
 

@@ -11,7 +11,7 @@ import pytest
 
 from drivers import human
 from drivers.base import BRAKE, CommandKind, DriverError, DriverView
-from drivers.human import EXAMPLE_KEYS, ScriptedKeys, control_of, make_human_driver
+from drivers.human import EXAMPLE_KEYS, LiveHuman, ScriptedKeys, control_of, make_human_driver
 from sumo_net.env import CrossingEnv
 
 
@@ -78,16 +78,32 @@ def test_timeline_errors_name_file_and_line(tmp_path, text, problem):
         ScriptedKeys(path)
 
 
-def test_live_input_needs_an_attached_source():
-    human.attach(None)
-    with pytest.raises(DriverError, match="moodcross play"):
+def test_live_input_comes_with_the_factory_value():
+    with pytest.raises(DriverError, match="no live input.*LiveHuman"):
         make_human_driver({}, np.random.default_rng(0))
     source = Fixed("forward")
-    human.attach(source)
-    try:
-        assert make_human_driver({}, np.random.default_rng(0)).source is source
-    finally:
-        human.attach(None)
+    assert LiveHuman(source)({}, np.random.default_rng(0)).source is source
+    # a key timeline among the parameters takes precedence over the live source
+    timed = LiveHuman(source)({"input": str(EXAMPLE_KEYS)}, np.random.default_rng(0))
+    assert isinstance(timed.source, ScriptedKeys)
+
+
+def test_two_envs_read_two_live_sources_one_in_a_worker(no_world_left_open):
+    """No process-global input: each env's driver value carries its own source, and one that
+    pickles reaches a worker process."""
+    envs = [CrossingEnv("crossing-v1", driver=LiveHuman(Fixed(control)), driver_seed=0)
+            for control in ("forward", "brake")]
+    assert [env.simulation for env in envs] == ["local", "worker"]
+    starts, ends = [], []
+    for env in envs:
+        obs, _ = env.reset(seed=0, options={"mood": "sad"})
+        starts.append(obs[1])
+        for _ in range(2):
+            obs, *_ = env.step(2)  # the AV brakes and waits: the human car has time to move
+        ends.append(obs[1])
+        env.close()
+    assert ends[0] > starts[0] + 5.0  # forward: the human car drove on
+    assert ends[1] == starts[1]  # brake: it never started
 
 
 def test_scripted_drive_forward_brake_reverse_on_real_sumo(tmp_path: Path, no_world_left_open):

@@ -28,7 +28,7 @@ from typing import Any
 
 from av_agent import LearnerPair
 from drivers.base import DriverView
-from drivers.human import InputSource, ScriptedKeys, attach
+from drivers.human import InputSource, LiveHuman, ScriptedKeys
 from moodcross import seeds
 from moodcross.config import StudyConfig
 from moodcross.errors import MoodcrossError
@@ -114,8 +114,7 @@ class PlaySession:
         self.player = MusicPlayer(options.music)
         source: InputSource = ScriptedKeys(options.input) if options.input else self.window.keys
         self.recorder = Recorder(source)
-        attach(self.recorder)
-        self.env: CrossingEnv = make_env(config, self.p, spec)
+        self.env: CrossingEnv = make_env(config, self.p, spec, driver=LiveHuman(self.recorder))
         self.env.add_step_listener(self._on_step)
         self.step_wall = spec.step_length / options.speed
         self.hud = Hud(placeholder=options.music.placeholder)
@@ -330,7 +329,6 @@ class PlaySession:
         if status is not None:
             self.log["status"] = status
             self._save_log()
-        attach(None)
         self.env.close()
         self.player.close()
         self.window.close()
