@@ -14,26 +14,16 @@ from typing import Any
 import numpy as np
 
 from drivers.base import Driver, DriverCommand, Mood
-from drivers.registry import load_driver, make_driver
+from drivers.registry import DriverChoice, load_driver, make_driver
 from sumo_net.errors import NetworkError
 from sumo_net.spec import NetworkSpec, load_network
+from sumo_net.task import ACTIONS, BRAKE, FAST, SLOW, car_reward, target_speeds
 from sumo_net.timing import BRAKE_WAIT, BRAKE_WAIT_FROM
 from sumo_net.world import Snapshot, World
 
-ACTIONS = ("FAST", "SLOW", "BRAKE")
-FAST, SLOW, BRAKE = range(3)
-# When the 3-5 s wait after a BRAKE starts: "stop" (once the AV has stopped, the paper's "after
-# waiting": docs/design.md) or "command" (from the BRAKE command itself).
-CRASH_PENALTY = 100.0  # the paper's r = -t - 100 * crashed
+__all__ = ["ACTIONS", "BRAKE", "BRAKE_WAIT", "BRAKE_WAIT_FROM", "FAST", "PARKED", "SLOW",
+           "Trial", "car_reward", "check_brake_wait_from", "network_spec"]
 
-
-def car_reward(finish_time: float | None, elapsed: float, crashed: bool, timed_out: bool,
-               timeout_penalty: float) -> float:
-    """A car's episode reward: minus its completion time (the elapsed time if it did not
-    finish), minus the crash penalty, minus the timeout penalty if it was itself unfinished
-    at the limit."""
-    t = finish_time if finish_time is not None else elapsed
-    return -t - CRASH_PENALTY * float(crashed) - timeout_penalty * float(timed_out)
 PARKED = DriverCommand.forward(0.0)
 
 SnapListener = Callable[[Snapshot], None]
@@ -64,23 +54,24 @@ def check_brake_wait_from(value: str) -> None:
 class Trial:
     """The simulation of one env: opens this process's libsumo `World` (only one per process)."""
 
-    def __init__(self, spec: NetworkSpec, driver: str = "mood",
+    def __init__(self, spec: NetworkSpec, driver: DriverChoice = "mood",
                  driver_params: Mapping[str, Any] | None = None, driver_seed: int | None = None,
                  brake_wait_from: str = "stop") -> None:
+        """`driver`: the human driver's name or its factory (`drivers.registry`)."""
         check_brake_wait_from(brake_wait_from)
         # an unknown driver fails here, not at the first reset; kept, because a participant
         # may be drawn on every seeded reset and an entry-point lookup costs ~2 ms
         self._factory = load_driver(driver)
         self.spec = spec
         self.brake_wait_from = brake_wait_from
-        self._driver_name = driver
+        self._driver = driver
         self._driver_params = dict(driver_params or {})
         self.fixed_participant = driver_seed is not None
         self.driver: Driver | None = None
         if driver_seed is not None:
             self.driver = make_driver(driver, self._driver_params,
                                       np.random.default_rng(driver_seed))
-        self._speeds = (spec.fast_speed, spec.slow_speed, 0.0)
+        self._speeds = target_speeds(spec)
         self.rng = np.random.default_rng()
         self.world = World(spec)  # last: nothing above holds a simulation
 
@@ -97,7 +88,7 @@ class Trial:
         # generator alike whether or not it draws a participant: same seed, same episode.
         traits_rng, trial_rng = rng.spawn(2)
         if self.driver is None:
-            self.driver = make_driver(self._driver_name, self._driver_params, traits_rng)
+            self.driver = make_driver(self._driver, self._driver_params, traits_rng)
         elif new_participant and not self.fixed_participant:
             # same factory and parameters as the first participant's (checked by make_driver)
             self.driver = self._factory(dict(self._driver_params), traits_rng)
