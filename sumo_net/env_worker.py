@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from sumo_net.errors import NetworkError
-from sumo_net.trial import Trial
+from sumo_net.trial import Trial, TrialSummary
 from sumo_net.world import Snapshot, WorldAlreadyOpen, open_world
 
 SIMULATIONS = ("auto", "local", "worker")
@@ -112,7 +112,7 @@ class RemoteTrial:
         return self._call("reset", rng, mood, new_participant)  # type: ignore[no-any-return]
 
     def step(self, action: int, record: bool
-             ) -> tuple[Snapshot, str, list[Snapshot] | None, dict[str, Any] | None]:
+             ) -> tuple[Snapshot, str, list[Snapshot] | None, TrialSummary | None]:
         """Like `Trial.step`, plus (with `record`) every simulation step's snapshot and (at
         the end) the trial's summary, in one round trip."""
         return self._call("step", action, record)  # type: ignore[no-any-return]
@@ -123,7 +123,7 @@ class RemoteTrial:
     def advance_snap(self, human: Any = None) -> tuple[Snapshot, str | None]:
         return self._call("advance_snap", human)  # type: ignore[no-any-return]
 
-    def summary(self) -> dict[str, Any]:
+    def summary(self) -> TrialSummary:
         return self._call("summary")  # type: ignore[no-any-return]
 
     def close(self) -> None:

@@ -9,6 +9,7 @@ the generator handed to `reset` (the env's `np_random`).
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, fields
 from typing import Any
 
 import numpy as np
@@ -38,6 +39,34 @@ def car_reward(finish_time: float | None, elapsed: float, crashed: bool, timed_o
 PARKED = DriverCommand.forward(0.0)
 
 SnapListener = Callable[[Snapshot], None]
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class TrialSummary:
+    """A finished trial. The study's trial record copies the fields it shares with this one
+    by name (moodcross.schema), so a new field here and there is a new trials.csv column.
+    A field also reads by name, `summary["crashed"]`, as `info["summary"]` always has."""
+
+    mood: str  # the music's
+    sumo_seed: int
+    av_time: float | None  # s from the start to the end of its route; None: not finished
+    human_time: float | None
+    crashed: bool
+    timed_out: bool  # the trial reached the time limit with either car unfinished
+    av_timed_out: bool  # that car was unfinished at the limit
+    human_timed_out: bool
+    av_mean_speed: float  # m/s, time-averaged while the car was on its route (0: never)
+    human_mean_speed: float
+    reward: float  # the AV's episode reward (`car_reward`)
+    decisions: tuple[dict[str, Any], ...]  # each AV decision's point, action and time
+
+    def __getitem__(self, name: str) -> Any:
+        if name not in _SUMMARY_FIELDS:
+            raise KeyError(name)
+        return getattr(self, name)
+
+
+_SUMMARY_FIELDS = frozenset(f.name for f in fields(TrialSummary))
 
 
 def network_spec(network: NetworkSpec | str | None, av_route: Sequence[str] | None = None,
@@ -178,29 +207,29 @@ class Trial:
                     break
         return self.snap, self.point
 
-    def summary(self) -> dict[str, Any]:
-        """The finished trial's summary (the study's trial record reads these keys)."""
+    def summary(self) -> TrialSummary:
+        """The finished trial's summary."""
         snap = self.snap
         av_time = self.world.av_finish_time
         human_time = self.world.human_finish_time
         # The AV's reward is its own: the human still driving at the limit costs it nothing.
         av_timed_out = snap.timed_out and av_time is None
         sums, steps = self._speed_sums, self._speed_steps
-        return {
-            "mood": self.mood.value,
-            "sumo_seed": self.sumo_seed,
-            "av_time": av_time,
-            "human_time": human_time,
-            "crashed": bool(snap.crashed),
-            "timed_out": bool(snap.timed_out),
-            "av_timed_out": bool(av_timed_out),
-            "human_timed_out": bool(snap.timed_out and human_time is None),
-            "av_mean_speed": sums[0] / steps[0] if steps[0] else 0.0,
-            "human_mean_speed": sums[1] / steps[1] if steps[1] else 0.0,
-            "reward": car_reward(av_time, snap.time, snap.crashed, av_timed_out,
-                                 self.spec.timeout_penalty),
-            "decisions": list(self.decisions),
-        }
+        return TrialSummary(
+            mood=self.mood.value,
+            sumo_seed=self.sumo_seed,
+            av_time=av_time,
+            human_time=human_time,
+            crashed=bool(snap.crashed),
+            timed_out=bool(snap.timed_out),
+            av_timed_out=bool(av_timed_out),
+            human_timed_out=bool(snap.timed_out and human_time is None),
+            av_mean_speed=sums[0] / steps[0] if steps[0] else 0.0,
+            human_mean_speed=sums[1] / steps[1] if steps[1] else 0.0,
+            reward=car_reward(av_time, snap.time, snap.crashed, av_timed_out,
+                              self.spec.timeout_penalty),
+            decisions=tuple(self.decisions),
+        )
 
     def close(self) -> None:
         self.world.close()
