@@ -32,10 +32,7 @@ import math
 from dataclasses import dataclass
 
 from moodcross.config import StudyConfig
-
-MOODS = ("happy", "sad")
-PHASES = ("explore", "unaware", "aware")
-MODELS = ("unaware", "aware")
+from moodcross.schema import LEARNED_MODELS, MOODS
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -101,7 +98,7 @@ def counterbalance(config: StudyConfig, participant: int) -> Counterbalance:
     if model_balanced:
         # xor: cells in the order (happy, unaware), (sad, aware), (happy, aware), (sad,
         # unaware), so any first k participants split both moods and models within one
-        model = MODELS[(rest % 2) ^ mood_bit]
+        model = LEARNED_MODELS[(rest % 2) ^ mood_bit]
         start += (rest % 2) * half
         rest //= 2
     offset = (start + rest) % config.songs_per_mood  # rest: the rank within the cell
@@ -125,7 +122,7 @@ def participant_schedule(config: StudyConfig, participant: int) -> tuple[TrialPl
                                warmup=True))
     explore_trials = config.explore_blocks * config.trials_per_block
     half = config.exploit_trials // 2
-    second_model = _other(cb.first_model, MODELS)
+    second_model = _other(cb.first_model, LEARNED_MODELS)
     for block in range(1, config.blocks + 1):
         mood = cb.first_mood if block % 2 else _other(cb.first_mood, MOODS)
         nth = (block - 1) // 2  # this block is the nth (0-based) of its mood

@@ -2,7 +2,8 @@
 
 This is the first step of the one-way analysis flow
 (load + validate -> statistics -> figures -> report). It reads nothing else from the run
-directory and imports nothing from the simulation, the drivers or the agent.
+directory and imports nothing from the simulation, the drivers or the agent. The columns,
+the rule each one's values follow and the vocabulary are the records' own (moodcross.schema).
 
 Every problem is a `ReportError` with one message that names the file and the column, and the
 file line where a bad value sits (line 1 is the header), e.g.
@@ -21,12 +22,21 @@ import numpy as np
 import pandas as pd
 
 from moodcross.errors import MoodcrossError
+from moodcross.schema import (
+    ACTIONS,
+    MODELS,
+    MOODS,
+    PHASES,
+    POINTS,
+    Column,
+    DecisionRecord,
+    Record,
+    TrialRecord,
+)
 
-MOODS = ("happy", "sad")
-PHASES = ("explore", "unaware", "aware")
-MODELS = ("random", "unaware", "aware")
-ACTIONS = ("SLOW", "FAST", "BRAKE")
-POINTS = ("start", "mid", "stopline", "after_brake")
+__all__ = ["ACTIONS", "DECISION_COLUMNS", "MODELS", "MOODS", "PHASES", "POINTS",
+           "TRIAL_COLUMNS", "ReportError", "RunData", "load_config", "load_decisions",
+           "load_run", "load_trials"]
 
 
 class ReportError(MoodcrossError):
@@ -82,48 +92,22 @@ def _text(raw: pd.Series) -> tuple[pd.Series, int | None]:
     return raw, None
 
 
-_INT0 = _numeric(minimum=0, integer=True)
-_INT1 = _numeric(minimum=1, integer=True)
-_FLAG = _numeric(integer=True, allowed=(0.0, 1.0))
-_OPT_TIME = _numeric(optional=True, minimum=0.0)
-_REAL = _numeric()
-_OPT_REAL = _numeric(optional=True)
+def _parser(rule: Column) -> Parser:
+    if rule.kind == "choice":
+        return _choice(rule.choices)
+    if rule.kind == "text":
+        return _text
+    if rule.kind == "flag":
+        return _numeric(integer=True, allowed=(0.0, 1.0))
+    return _numeric(optional=rule.optional, minimum=rule.minimum, integer=rule.kind == "int")
 
-TRIAL_COLUMNS: dict[str, Parser] = {
-    "participant": _INT0,
-    "trial": _INT1,
-    "block": _INT1,
-    "song": _text,
-    "mood": _choice(MOODS),
-    "phase": _choice(PHASES),
-    "av_time": _OPT_TIME,
-    "human_time": _OPT_TIME,
-    "crashed": _FLAG,
-    "timed_out": _FLAG,  # either car unfinished at the limit
-    "av_timed_out": _FLAG,
-    "human_timed_out": _FLAG,
-    "av_mean_speed": _OPT_REAL,  # speeds are signed: a reversing human has a negative speed
-    "human_mean_speed": _OPT_REAL,
-    "reward": _REAL,
-    "n_decisions": _INT0,
-}
 
-DECISION_COLUMNS: dict[str, Parser] = {
-    "participant": _INT0,
-    "trial": _INT1,
-    "index": _INT0,
-    "point": _choice(POINTS),
-    "action": _choice(ACTIONS),
-    "model": _choice(MODELS),
-    "time": _numeric(minimum=0.0),
-    "av_pos": _REAL,
-    "human_pos": _REAL,
-    "av_speed": _REAL,
-    "human_speed": _REAL,
-    "q_fast": _OPT_REAL,
-    "q_slow": _OPT_REAL,
-    "q_brake": _OPT_REAL,
-}
+def _parsers(record: type[Record]) -> dict[str, Parser]:
+    return {name: _parser(rule) for name, rule in record.rules().items()}
+
+
+TRIAL_COLUMNS = _parsers(TrialRecord)
+DECISION_COLUMNS = _parsers(DecisionRecord)
 
 
 @dataclass(frozen=True)
