@@ -1,78 +1,244 @@
-"""Trial and decision records: their columns, their CSV form, and how they reach disk.
+"""A participant's files in a run directory, their one owner, and the run's merged tables.
 
-Each participant writes its own part files under `RUN_DIR/parts/` as it goes: a trial's
-decision rows first, then its trial row, each in one write and flushed, so a process killed
-at any moment (even `kill -9`) leaves every finished trial on disk and at most one torn line,
-which `repair_parts` cuts away. A participant is finished when its `.done` marker exists.
-The final `trials.csv` / `decisions.csv` merge the parts once every participant is done.
-Floats are written as the shortest text that reads back to the same value (float32 values,
-what the agent observed, as float32), so tables compare bit for bit.
+Each participant has `parts/pNNN.trials.csv` and `parts/pNNN.decisions.csv` (its records,
+appended a trial at a time), `parts/pNNN.done` (the marker of a finished participant, naming
+its counts) and `checkpoints/pNNN.pt` (its trained learners); a `moodcross play` session also
+keeps the learners' state after its last recorded trial in `parts/pNNN.agent-<trial>.pt`.
+`ParticipantFiles` owns them: the process backend, the Ray backend and `moodcross play` all
+write through its `RecordWriter` and end with `RecordWriter.finish`.
+
+A trial's decision rows go first, then its trial row, each in one write and flushed, so a
+process killed at any moment (even `kill -9`) leaves every finished trial on disk and at most
+one torn line, which `repair` cuts away. Every other file is written whole under a `.tmp`
+name, then renamed. A resumed participant runs again from its first trial: each trial
+already on disk is checked against the re-run instead of being written again. The final
+`trials.csv` / `decisions.csv` merge the parts once every participant is done.
 """
 
 from __future__ import annotations
 
 import contextlib
 import json
-import math
 import os
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
 
-import numpy as np
-
 from moodcross.errors import MoodcrossError
+from moodcross.schema import DecisionRecord, Record, TrialRecord
 
-TRIAL_COLUMNS = (
-    "participant", "trial", "block", "song", "mood", "phase", "av_time", "human_time",
-    "crashed", "timed_out", "av_timed_out", "human_timed_out", "av_mean_speed",
-    "human_mean_speed", "reward", "n_decisions",
-)
-DECISION_COLUMNS = (
-    "participant", "trial", "index", "point", "action", "model", "time", "av_pos",
-    "human_pos", "av_speed", "human_speed", "q_fast", "q_slow", "q_brake",
-)
-Row = Sequence[object]
+TMP = ".tmp"  # a file being written; renamed once whole (moodcross.rundir knows the suffix)
+Save = Callable[[Path], None]  # writes the learners to the path it is given
 
 
 class PartFileError(MoodcrossError):
     """A part file holds something that is not this run's records (corruption, an edit)."""
 
 
-def check_finite(trial_row: Row, decision_rows: Iterable[Row]) -> None:
-    """Refuse to record a NaN or infinity (a table with one cannot be analysed)."""
-    for columns, rows in ((TRIAL_COLUMNS, [trial_row]), (DECISION_COLUMNS, decision_rows)):
-        for row in rows:
-            for name, value in zip(columns, row, strict=False):
-                if isinstance(value, (float, np.floating)) and not math.isfinite(value):
-                    raise MoodcrossError(f"the recorded value {name} is not finite ({value}); "
-                                         "a driver or the simulation produced it")
+class ParticipantFiles:
+    """The files of one participant of the run (or play study) in `run_dir`."""
+
+    def __init__(self, run_dir: Path, participant: int) -> None:
+        self.run_dir, self.participant = Path(run_dir), participant
+        self.name = f"p{participant:03d}"
+        parts = self.run_dir / "parts"
+        self.trials = parts / f"{self.name}.trials.csv"
+        self.decisions = parts / f"{self.name}.decisions.csv"
+        self.done = parts / f"{self.name}.done"
+        self.checkpoint = self.run_dir / "checkpoints" / f"{self.name}.pt"
+
+    def lines(self) -> tuple[list[str], list[str]]:
+        """The complete trial and decision lines on disk (a torn last line left out);
+        `PartFileError` names the file and line of anything that is not a record."""
+        return _lines(self.trials, TrialRecord), _lines(self.decisions, DecisionRecord)
+
+    def counts(self) -> tuple[int, int]:
+        """Trial and decision records on disk."""
+        trials, decisions = self.lines()
+        return len(trials), len(decisions)
+
+    def repair(self) -> tuple[list[str], list[str]]:
+        """Cut the part files back to the last complete trial; return the kept trial and
+        decision lines. Decision rows of a trial whose trial row never got written go too."""
+        trials, decisions = self.lines()
+        last = _trial_of(trials[-1]) if trials else 0
+        decisions = [line for line in decisions if _trial_of(line) <= last]
+        for path, lines in ((self.trials, trials), (self.decisions, decisions)):
+            text = "".join(line + "\n" for line in lines)
+            if path.exists() and path.read_bytes() != text.encode("utf-8"):
+                atomic_write(path, text)
+        return trials, decisions
+
+    def writer(self) -> RecordWriter:
+        """The participant's record writer (its part files repaired first)."""
+        return RecordWriter(self)
+
+    def is_done(self, expected_trials: int) -> bool:
+        """Finished: the marker, the counts it names, and the checkpoint (a deleted
+        checkpoint makes the participant run again, which regenerates it and checks its
+        records)."""
+        if not self.done.exists() or not self.checkpoint.is_file():
+            return False
+        try:
+            marker = json.loads(self.done.read_text(encoding="utf-8"))
+        except (ValueError, UnicodeDecodeError):
+            return False
+        if not isinstance(marker, dict):
+            return False
+        trials, decisions = self.counts()
+        return (marker.get("trials") == expected_trials == trials
+                and marker.get("decisions") == decisions)
+
+    # -- the learners' state between trials (moodcross play) ----------------------------
+
+    def state(self, trial: int) -> Path:
+        """Where the learners' state after recorded trial `trial` is kept."""
+        return self.run_dir / "parts" / f"{self.name}.agent-{trial}.pt"
+
+    def states(self) -> list[Path]:
+        return sorted((self.run_dir / "parts").glob(f"{self.name}.agent-*.pt*"))
+
+    def state_after(self, trial: int) -> Path | None:
+        """The state saved with recorded trial `trial` (None: there is none). A `.tmp`
+        state of that trial is whole: it was written before the trial's records."""
+        path = self.state(trial)
+        tmp = _tmp(path)
+        if not path.exists() and tmp.exists():
+            tmp.replace(path)
+        return path if path.exists() else None
+
+    def drop_states(self, keep: Path | None = None) -> None:
+        for old in self.states():
+            if old != keep:
+                old.unlink()
 
 
-def format_value(value: object) -> str:
-    if value is None:
-        return ""
-    if isinstance(value, bool):
-        return str(int(value))
-    if isinstance(value, np.floating):
-        return str(value)  # numpy's shortest text that reads back to the same float32
-    if isinstance(value, float):
-        return repr(value)
-    return str(value)
+class RecordWriter:
+    """Appends a participant's trials to its part files, flushing after every trial.
+
+    A trial already on disk (a resumed participant runs again from its first trial) is
+    checked against the re-run instead: the same configuration and seeds give the same
+    records, so a difference means another version or configuration wrote the directory."""
+
+    def __init__(self, files: ParticipantFiles) -> None:
+        self.files = files
+        trials, decisions = files.repair()
+        self._kept = {_trial_of(line): line for line in trials}
+        self._kept_decisions: dict[int, list[str]] = {}
+        for line in decisions:
+            self._kept_decisions.setdefault(_trial_of(line), []).append(line)
+        files.trials.parent.mkdir(parents=True, exist_ok=True)
+        self._trials = open(files.trials, "a", encoding="utf-8", newline="")
+        self._decisions = open(files.decisions, "a", encoding="utf-8", newline="")
+
+    @property
+    def last_kept(self) -> int:
+        """The last trial that was on disk when the writer opened (0: none)."""
+        return max(self._kept, default=0)
+
+    def write_trial(self, trial: TrialRecord, decisions: Sequence[DecisionRecord],
+                    state: Save | None = None) -> bool:
+        """Append a new trial (True), or check one already on disk against it (False).
+
+        `state` (moodcross play) saves the learners after this trial: written whole before
+        the records and renamed after them, older states then removed, so a kill at any
+        moment leaves records and a state of the same trial (`state_after`)."""
+        line = trial.csv_line()
+        lines = [d.csv_line() for d in decisions]
+        kept = self._kept.get(trial.trial)
+        if kept is not None:
+            if kept != line or lines != self._kept_decisions.get(trial.trial, []):
+                raise MoodcrossError(
+                    "the resumed run differs from the recorded one; the run directory was "
+                    "written by another version or configuration (start afresh with --force)")
+            return False
+        path = self.files.state(trial.trial)
+        if state is not None:
+            state(_tmp(path))
+        for f, text in ((self._decisions, lines), (self._trials, [line])):
+            with _naming(f.name):
+                f.write("".join(t + "\n" for t in text))
+                f.flush()
+        if state is not None:
+            _tmp(path).replace(path)
+            self.files.drop_states(keep=path)
+        return True
+
+    def close(self) -> None:
+        for f in (self._decisions, self._trials):
+            if f.closed:
+                continue
+            with _naming(f.name):
+                try:
+                    f.flush()
+                    os.fsync(f.fileno())
+                finally:
+                    f.close()
+
+    def finish(self, save: Save) -> None:
+        """The participant is finished: the part files closed, its checkpoint saved whole by
+        `save` (under a `.tmp` name, then renamed), then the done marker naming the records
+        on disk. A kill in between leaves a participant that is not done: a resume runs it
+        again, checks its records and saves the checkpoint anew."""
+        self.close()
+        files = self.files
+        files.checkpoint.parent.mkdir(parents=True, exist_ok=True)
+        tmp = _tmp(files.checkpoint)
+        save(tmp)
+        os.replace(tmp, files.checkpoint)
+        n_trials, n_decisions = files.counts()
+        atomic_write(files.done, json.dumps({"trials": n_trials, "decisions": n_decisions})
+                      + "\n")
+        files.drop_states()
+
+    def __enter__(self) -> RecordWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
 
-def format_rows(rows: Iterable[Row]) -> str:
-    return "".join(",".join(format_value(v) for v in row) + "\n" for row in rows)
+def merge_parts(run_dir: Path, participants: int | Iterable[int]) -> None:
+    """Write the final trials.csv and decisions.csv from the parts of participants
+    0..N-1 (or of the listed participants, e.g. the people recorded by `moodcross play`)."""
+    numbers = range(participants) if isinstance(participants, int) else participants
+    everyone = [ParticipantFiles(run_dir, p) for p in numbers]
+    for name, record, part in (("trials.csv", TrialRecord, "trials"),
+                               ("decisions.csv", DecisionRecord, "decisions")):
+        chunks = [record.header() + "\n"]
+        for files in everyone:
+            chunks.extend(line + "\n" for line in _lines(getattr(files, part), record))
+        atomic_write(run_dir / name, "".join(chunks))
 
 
-def part_paths(run_dir: Path, participant: int) -> tuple[Path, Path, Path]:
-    """(trials part, decisions part, done marker) of one participant."""
-    stem = run_dir / "parts" / f"p{participant:03d}"
-    return (stem.with_suffix(".trials.csv"), stem.with_suffix(".decisions.csv"),
-            stem.with_suffix(".done"))
+def _trial_of(line: str) -> int:
+    return int(line.split(",", 2)[1])
 
 
-def checkpoint_path(run_dir: Path, participant: int) -> Path:
-    return run_dir / "checkpoints" / f"p{participant:03d}.pt"
+def _lines(path: Path, record: type[Record]) -> list[str]:
+    if not path.exists():
+        return []
+    data = path.read_bytes()
+    complete = data[:data.rfind(b"\n") + 1]  # after the last newline: nothing or a torn line
+    try:
+        lines = complete.decode("utf-8").split("\n")[:-1]
+    except UnicodeDecodeError as exc:
+        bad = complete[:exc.start].count(b"\n") + 1
+        raise _corrupt(path, bad, "not text") from None
+    n_columns = len(record.COLUMNS)
+    for n, text in enumerate(lines, start=1):
+        fields = text.split(",")
+        if len(fields) != n_columns or not (fields[0].isdigit() and fields[1].isdigit()):
+            raise _corrupt(path, n, f"not a record with {n_columns} columns")
+    return lines
+
+
+def _corrupt(path: Path, line: int, what: str) -> PartFileError:
+    return PartFileError(f"{path}:{line}: {what}; the part file is damaged: delete this "
+                         f"participant's {path.name.split('.')[0]}.* part files to run it again")
+
+
+def _tmp(path: Path) -> Path:
+    return path.with_name(path.name + TMP)
 
 
 @contextlib.contextmanager
@@ -87,111 +253,12 @@ def _naming(path: Path | str) -> Iterator[None]:
         raise OSError(exc.errno, exc.strerror, str(path)) from None
 
 
-class PartWriter:
-    """Appends one participant's rows to its part files, flushing after every trial."""
-
-    def __init__(self, run_dir: Path, participant: int) -> None:
-        trials, decisions, _ = part_paths(run_dir, participant)
-        trials.parent.mkdir(parents=True, exist_ok=True)
-        self._trials = open(trials, "a", encoding="utf-8", newline="")
-        self._decisions = open(decisions, "a", encoding="utf-8", newline="")
-
-    def write_trial(self, trial_row: Row, decision_rows: Sequence[Row]) -> None:
-        check_finite(trial_row, decision_rows)
-        with _naming(self._decisions.name):
-            self._decisions.write(format_rows(decision_rows))
-            self._decisions.flush()
-        with _naming(self._trials.name):
-            self._trials.write(format_rows([trial_row]))
-            self._trials.flush()
-
-    def close(self) -> None:
-        for f in (self._decisions, self._trials):
-            with _naming(f.name):
-                try:
-                    f.flush()
-                    os.fsync(f.fileno())
-                finally:
-                    f.close()
-
-
-def read_lines(path: Path) -> list[str]:
-    """The complete lines of a part file (a torn last line is left out); `PartFileError`
-    names the file and line of anything that is not one of this run's records."""
-    if not path.exists():
-        return []
-    data = path.read_bytes()
-    complete = data[:data.rfind(b"\n") + 1]  # after the last newline: nothing or a torn line
-    columns = DECISION_COLUMNS if path.name.endswith(".decisions.csv") else TRIAL_COLUMNS
-    try:
-        lines = complete.decode("utf-8").split("\n")[:-1]
-    except UnicodeDecodeError as exc:
-        bad = complete[:exc.start].count(b"\n") + 1
-        raise _corrupt(path, bad, "not text") from None
-    for n, text in enumerate(lines, start=1):
-        fields = text.split(",")
-        if len(fields) != len(columns) or not (fields[0].isdigit() and fields[1].isdigit()):
-            raise _corrupt(path, n, f"not a record with {len(columns)} columns")
-    return lines
-
-
-def _corrupt(path: Path, line: int, what: str) -> PartFileError:
-    return PartFileError(f"{path}:{line}: {what}; the part file is damaged: delete this "
-                         f"participant's {path.name.split('.')[0]}.* part files to run it again")
-
-
-def repair_parts(run_dir: Path, participant: int) -> tuple[list[str], list[str]]:
-    """Cut a participant's part files back to its last complete trial; return the kept trial
-    and decision lines. Decision rows of a trial whose trial row never got written are
-    dropped too."""
-    trials_path, decisions_path, _ = part_paths(run_dir, participant)
-    trials = read_lines(trials_path)
-    last = int(trials[-1].split(",")[1]) if trials else None
-    decisions = [line for line in read_lines(decisions_path)
-                 if last is not None and int(line.split(",")[1]) <= last]
-    for path, lines in ((trials_path, trials), (decisions_path, decisions)):
-        if path.exists():
-            _atomic_write(path, "".join(line + "\n" for line in lines))
-    return trials, decisions
-
-
-def mark_done(run_dir: Path, participant: int, n_trials: int, n_decisions: int) -> None:
-    _atomic_write(part_paths(run_dir, participant)[2],
-                  json.dumps({"trials": n_trials, "decisions": n_decisions}) + "\n")
-
-
-def is_done(run_dir: Path, participant: int, expected_trials: int) -> bool:
-    """Finished: the marker, the counts it names, and the checkpoint (a deleted checkpoint
-    makes the participant run again, which regenerates it and checks its records)."""
-    trials, decisions, done = part_paths(run_dir, participant)
-    if not done.exists() or not checkpoint_path(run_dir, participant).is_file():
-        return False
-    try:
-        marker = json.loads(done.read_text(encoding="utf-8"))
-    except (ValueError, UnicodeDecodeError):
-        return False
-    if not isinstance(marker, dict):
-        return False
-    return (marker.get("trials") == expected_trials == len(read_lines(trials))
-            and marker.get("decisions") == len(read_lines(decisions)))
-
-
-def merge_parts(run_dir: Path, participants: int | Iterable[int]) -> None:
-    """Write the final trials.csv and decisions.csv from the parts of participants
-    0..N-1 (or of the listed participants, e.g. the people recorded by `moodcross play`)."""
-    numbers = list(range(participants) if isinstance(participants, int) else participants)
-    for index, (name, columns) in enumerate((("trials.csv", TRIAL_COLUMNS),
-                                             ("decisions.csv", DECISION_COLUMNS))):
-        chunks = [",".join(columns) + "\n"]
-        for p in numbers:
-            chunks.extend(line + "\n" for line in read_lines(part_paths(run_dir, p)[index]))
-        _atomic_write(run_dir / name, "".join(chunks))
-
-
-def _atomic_write(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
+def atomic_write(path: Path, text: str) -> None:
+    """Write `path` whole: under a `.tmp` name, synced, then renamed."""
+    tmp = _tmp(path)
     with _naming(tmp), open(tmp, "w", encoding="utf-8", newline="") as f:
         f.write(text)
         f.flush()
         os.fsync(f.fileno())
     os.replace(tmp, path)
+

@@ -10,14 +10,14 @@ against its recorded rows in trials.csv and decisions.csv before it is used.
 from __future__ import annotations
 
 import csv
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from moodcross.config import ConfigError, load_config
 from moodcross.errors import MoodcrossError
 from moodcross.protocol import TrialPlan
-from moodcross.records import Row, format_rows
+from moodcross.schema import DecisionRecord, TrialRecord
 from moodcross.session import ParticipantFailed, run_participant, study_network
 from sumo_net.env import CrossingEnv
 from sumo_net.spec import NetworkSpec
@@ -156,20 +156,18 @@ def resimulate(run_dir: Path, participant: int, trials: Iterable[int]) -> Iterat
             if keep else None
 
     class Check:
-        def write_trial(self, trial_row: Row, decision_rows: list[Row]) -> bool:
-            trial = int(trial_row[1])  # type: ignore[call-overload]
-            fresh = format_rows([trial_row]).rstrip("\n")
-            fresh_decisions = format_rows(decision_rows).splitlines()
-            if [fresh] != trial_lines.get(trial) or \
-                    fresh_decisions != decision_lines.get(trial, []):
+        def write_trial(self, record: TrialRecord, decisions: Sequence[DecisionRecord]) -> bool:
+            trial = record.trial
+            if [record.csv_line()] != trial_lines.get(trial) or \
+                    [d.csv_line() for d in decisions] != decision_lines.get(trial, []):
                 raise MoodcrossError(
                     f"the re-simulated trial {trial} differs from its recorded rows in "
                     "trials.csv/decisions.csv: the run was made by another version of "
                     "moodcross, or an input changed since (the manifest lists them)")
             if trial in traces:
-                traces[trial].decisions = [dict(zip(("index", "point", "action", "model",
-                                                     "time"), map(str, r[2:7]), strict=True))
-                                           for r in decision_rows]
+                traces[trial].decisions = [{"index": str(d.index), "point": d.point,
+                                            "action": d.action, "model": d.model,
+                                            "time": str(d.time)} for d in decisions]
             return True
 
     try:

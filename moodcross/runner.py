@@ -39,10 +39,10 @@ from moodcross.config import (
 )
 from moodcross.errors import MoodcrossError
 from moodcross.progress import Progress
-from moodcross.records import is_done, merge_parts
+from moodcross.records import ParticipantFiles, merge_parts
 from moodcross.session import study_network
 from moodcross.stopping import RunInterrupted, StopSignals
-from moodcross.workers import counts, run_processes, run_ray, start_ray
+from moodcross.workers import run_processes, run_ray, start_ray
 from sumo_net.spec import NetworkSpec
 
 MAX_TRIALS = 1_000_000  # a study's recorded trials (participants x blocks x trials_per_block)
@@ -164,7 +164,7 @@ def _execute(config: StudyConfig, settings: RunSettings, out: Path,
                                      force=settings.force, config_file=settings.config_file)
             if settings.resume:
                 for p in range(config.participants):  # a damaged part file fails here
-                    counts(run_dir, p)
+                    ParticipantFiles(run_dir, p).counts()
                 rundir.check_inputs(run_dir, inputs)
             rundir.clean_tmp(run_dir)
             before = rundir.read_manifest(run_dir)
@@ -198,7 +198,8 @@ def _execute(config: StudyConfig, settings: RunSettings, out: Path,
             end("finished")
         except RunInterrupted as exc:
             end("interrupted", resume=resume_command(run_dir))
-            done = sum(is_done(run_dir, p, config.blocks * config.trials_per_block)
+            per_participant = config.blocks * config.trials_per_block
+            done = sum(ParticipantFiles(run_dir, p).is_done(per_participant)
                        for p in range(config.participants))
             raise RunInterrupted(
                 f"{exc}: {done} of {config.participants} participants finished, every "
@@ -261,8 +262,9 @@ def _run_participants(config: StudyConfig, settings: RunSettings, run_dir: Path,
                       stop: StopSignals, advance: Callable[[int], None] | None) -> None:
     per_participant = config.blocks * config.trials_per_block
     pending = [p for p in range(config.participants)
-               if not is_done(run_dir, p, per_participant)]
-    finished_before = sum(counts(run_dir, p)[0] for p in pending)  # kept on resume
+               if not ParticipantFiles(run_dir, p).is_done(per_participant)]
+    # the trials a resume keeps
+    finished_before = sum(ParticipantFiles(run_dir, p).counts()[0] for p in pending)
     progress = Progress(config.participants * per_participant,
                         (config.participants - len(pending)) * per_participant
                         + finished_before, config.participants,
@@ -289,7 +291,7 @@ def _run_participants(config: StudyConfig, settings: RunSettings, run_dir: Path,
         raise MoodcrossError(
             f"{len(failures)} participant(s) failed ({names}); first: {first}. The other "
             f"participants' results are kept: fix the cause, then `{resume_command(run_dir)}`")
-    unfinished = [p for p in pending if not is_done(run_dir, p, per_participant)]
+    unfinished = [p for p in pending if not ParticipantFiles(run_dir, p).is_done(per_participant)]
     if unfinished:  # a worker died and took participants that never started with it
         raise MoodcrossError(f"{len(unfinished)} participant(s) did not run because a worker "
                              f"died; continue with `{resume_command(run_dir)}`")

@@ -4,9 +4,8 @@ paper says, every finished trial handed to a sink as records."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Protocol
 
 import numpy as np
@@ -17,15 +16,16 @@ from moodcross import seeds
 from moodcross.config import StudyConfig
 from moodcross.errors import MoodcrossError
 from moodcross.protocol import TrialPlan, participant_schedule
-from moodcross.records import PartWriter, Row, format_rows, repair_parts
-from sumo_net.env import ACTIONS, CrossingEnv, observation_scale
+from moodcross.schema import DecisionRecord, TrialRecord
+from sumo_net.env import ACTIONS, OBSERVATION, CrossingEnv, observation_scale
 from sumo_net.spec import NetworkSpec, load_network
 
 
 class Sink(Protocol):
     """Takes each finished trial's records; may return False for a trial it already had."""
 
-    def write_trial(self, trial_row: Row, decision_rows: list[Row]) -> bool | None: ...
+    def write_trial(self, trial: TrialRecord,
+                    decisions: Sequence[DecisionRecord]) -> bool | None: ...
 
 
 def study_network(config: StudyConfig) -> NetworkSpec:
@@ -50,8 +50,8 @@ def make_env(config: StudyConfig, participant: int, spec: NetworkSpec) -> Crossi
 
 @dataclass(frozen=True)
 class TrialOutcome:
-    trial_row: Row
-    decision_rows: list[Row]
+    trial: TrialRecord
+    decisions: tuple[DecisionRecord, ...]
 
 
 def run_trial(env: CrossingEnv, agent: LearnerPair, config: StudyConfig, participant: int,
@@ -62,7 +62,7 @@ def run_trial(env: CrossingEnv, agent: LearnerPair, config: StudyConfig, partici
     model = "random" if plan.warmup else plan.model
     observations: list[np.ndarray] = []
     actions: list[int] = []
-    rows: list[Row] = []
+    decisions: list[DecisionRecord] = []
     while True:
         if model == "random":
             action, q = agent.random_action(), None
@@ -70,20 +70,18 @@ def run_trial(env: CrossingEnv, agent: LearnerPair, config: StudyConfig, partici
             action, q = agent.greedy(obs, model)
         observations.append(obs)
         actions.append(action)
-        qs = (None, None, None) if q is None else tuple(np.float32(v) for v in q)
-        rows.append((participant, plan.trial, len(rows), info["point"], ACTIONS[action], model,
-                     obs[4], obs[0], obs[1], obs[2], obs[3], *qs))
+        decisions.append(DecisionRecord.of(
+            dict(zip(OBSERVATION, obs, strict=False)),  # 8 entries for a music-unaware env
+            None if q is None else {a: np.float32(v) for a, v in zip(ACTIONS, q, strict=True)},
+            participant=participant, trial=plan.trial, index=len(decisions),
+            point=info["point"], action=ACTIONS[action], model=model))
         obs, _, terminated, truncated, info = env.step(action)
         if terminated or truncated:
             break
-    s = info["summary"]
-    trial_row = (participant, plan.trial, plan.block, plan.song, plan.mood, plan.phase,
-                 s["av_time"], s["human_time"], s["crashed"], s["timed_out"],
-                 s["av_timed_out"], s["human_timed_out"],
-                 float(s["av_mean_speed"]), float(s["human_mean_speed"]), float(s["reward"]),
-                 len(rows))
-    return (TrialOutcome(trial_row, rows), np.stack(observations),
-            np.asarray(actions, dtype=np.int64), float(s["reward"]))
+    summary = info["summary"]
+    trial = TrialRecord.of(plan, summary, participant=participant, n_decisions=len(decisions))
+    return (TrialOutcome(trial, tuple(decisions)), np.stack(observations),
+            np.asarray(actions, dtype=np.int64), float(summary.reward))
 
 
 def run_participant(config: StudyConfig, participant: int, sink: Sink,
@@ -117,7 +115,7 @@ def run_participant(config: StudyConfig, participant: int, sink: Sink,
             if config.agent.iterations > 0 and (plan.phase == "explore"
                                                 or config.train_during_exploitation):
                 agent.train()
-            new = sink.write_trial(outcome.trial_row, outcome.decision_rows)
+            new = sink.write_trial(outcome.trial, outcome.decisions)
             if tick is not None and new is not False:
                 tick()
     except Exception as exc:
@@ -139,41 +137,3 @@ class ParticipantFailed(MoodcrossError):
 
     def __reduce__(self):  # keep the fields across process boundaries
         return (type(self), (str(self), self.participant, self.trial))
-
-
-class ResumingWriter:
-    """A participant's part-file writer that, on resume, checks the re-run's first trials
-    against the ones already on disk (they must be identical: same config, same seeds) and
-    appends only what is new."""
-
-    def __init__(self, run_dir: Path, participant: int) -> None:
-        self.participant = participant
-        kept, decisions = repair_parts(run_dir, participant)
-        self._kept_trials = kept
-        last = int(kept[-1].split(",")[1]) if kept else 0
-        self._kept_decisions: dict[int, list[str]] = {}
-        for line in decisions:
-            self._kept_decisions.setdefault(int(line.split(",")[1]), []).append(line)
-        self._last_kept = last
-        self._writer = PartWriter(run_dir, participant)
-        self.n_trials = 0
-
-    def write_trial(self, trial_row: Row, decision_rows: list[Row]) -> bool:
-        """Append a new trial (True), or check one already on disk against it (False)."""
-        trial = int(trial_row[1])  # type: ignore[call-overload]
-        self.n_trials += 1
-        if trial <= self._last_kept:
-            fresh = format_rows([trial_row]).rstrip("\n")
-            kept = self._kept_trials[self.n_trials - 1]
-            fresh_decisions = format_rows(decision_rows).splitlines()
-            if fresh != kept or fresh_decisions != self._kept_decisions.get(trial, []):
-                raise MoodcrossError(
-                    f"participant {self.participant}, trial {trial}: the resumed run differs "
-                    "from the recorded one; the run directory was written by another version "
-                    "or configuration (start afresh with --force)")
-            return False
-        self._writer.write_trial(trial_row, decision_rows)
-        return True
-
-    def close(self) -> None:
-        self._writer.close()

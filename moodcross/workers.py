@@ -12,7 +12,7 @@ import os
 import sys
 import tempfile
 import traceback
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
@@ -21,14 +21,9 @@ from pathlib import Path
 from moodcross.config import RunSettings, StudyConfig
 from moodcross.errors import MoodcrossError
 from moodcross.progress import Progress
-from moodcross.records import (
-    check_finite,
-    checkpoint_path,
-    mark_done,
-    part_paths,
-    read_lines,
-)
-from moodcross.session import ParticipantFailed, ResumingWriter, run_participant
+from moodcross.records import ParticipantFiles
+from moodcross.schema import DecisionRecord, TrialRecord
+from moodcross.session import ParticipantFailed, run_participant
 from moodcross.stopping import StopSignals, blocked_signals, init_worker, kill_now, terminate
 
 _messages = None  # set in each worker process by _init
@@ -56,20 +51,12 @@ def _send(kind: str, participant: int) -> None:
 def participant_job(config: StudyConfig, participant: int, run_dir: str) -> Failure | None:
     """Run one participant into `run_dir`'s part files (process backend)."""
     run = Path(run_dir)
-    writer = None
     _send("start", participant)
     try:
-        writer = ResumingWriter(run, participant)
-        agent = run_participant(config, participant, writer,
-                                tick=lambda: _send("trial", participant))
-        writer.close()
-        writer = None
-        checkpoint = checkpoint_path(run, participant)
-        checkpoint.parent.mkdir(parents=True, exist_ok=True)
-        tmp = checkpoint.with_name(checkpoint.name + ".tmp")
-        agent.save(tmp)  # then renamed: a kill leaves no half-written checkpoint
-        os.replace(tmp, checkpoint)
-        mark_done(run, participant, *counts(run, participant))
+        with ParticipantFiles(run, participant).writer() as writer:
+            agent = run_participant(config, participant, writer,
+                                    tick=lambda: _send("trial", participant))
+            writer.finish(agent.save)
     except SystemExit as exc:  # a plugin calling sys.exit() must not end the worker's pool
         return Failure(participant, f"participant {participant}: the driver called "
                                     f"sys.exit({exc.code!r})")
@@ -85,16 +72,7 @@ def participant_job(config: StudyConfig, participant: int, run_dir: str) -> Fail
             message = (f"participant {participant}: cannot write "
                        f"{getattr(cause, 'filename', None) or run}: {cause.strerror}")
         return Failure(participant, message, detail)
-    finally:
-        if writer is not None:
-            writer.close()
     return None
-
-
-def counts(run: Path, participant: int) -> tuple[int, int]:
-    """Trial and decision rows now in a participant's part files."""
-    trials, decisions, _ = part_paths(run, participant)
-    return len(read_lines(trials)), len(read_lines(decisions))
 
 
 def run_processes(config: StudyConfig, pending: Sequence[int], run_dir: Path, workers: int,
@@ -152,27 +130,41 @@ def run_processes(config: StudyConfig, pending: Sequence[int], run_dir: Path, wo
     return failures
 
 
-def participant_rows(config: StudyConfig, participant: int) -> tuple[list, list, bytes]:
-    """Run one participant and return its rows and checkpoint (Ray backend: the task may
+Recorded = list[tuple[TrialRecord, Sequence[DecisionRecord]]]
+
+
+def participant_rows(config: StudyConfig, participant: int) -> tuple[Recorded, bytes]:
+    """Run one participant and return its records and checkpoint (Ray backend: the task may
     run on another machine, so it returns everything instead of writing files)."""
-    import tempfile
+    records: Recorded = []
 
     class Collect:
-        def __init__(self) -> None:
-            self.trials: list = []
-            self.decisions: list = []
+        def write_trial(self, trial: TrialRecord, decisions: Sequence[DecisionRecord]) -> None:
+            records.append((trial, decisions))
 
-        def write_trial(self, trial_row, decision_rows) -> None:
-            check_finite(trial_row, decision_rows)
-            self.trials.append(tuple(trial_row))
-            self.decisions.extend(tuple(r) for r in decision_rows)
-
-    sink = Collect()
-    agent = run_participant(config, participant, sink)
+    agent = run_participant(config, participant, Collect())
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "agent.pt"
         agent.save(path)
-        return sink.trials, sink.decisions, path.read_bytes()
+        return records, path.read_bytes()
+
+
+def store_participant(run_dir: Path, participant: int, records: Recorded, checkpoint: bytes,
+                      tick: Callable[[], None] = lambda: None) -> None:
+    """Write what a Ray task returned as the process backend's workers write it: through
+    the participant's record writer (a trial already on disk is checked, not rewritten;
+    `tick` for each new one), then finish it."""
+    files = ParticipantFiles(run_dir, participant)
+    with files.writer() as writer:
+        for trial, decisions in records:
+            try:
+                new = writer.write_trial(trial, decisions)
+            except MoodcrossError as exc:
+                raise ParticipantFailed(f"participant {participant}, trial {trial.trial}: "
+                                        f"{exc}", participant, trial.trial) from None
+            if new:
+                tick()
+        writer.finish(lambda path: path.write_bytes(checkpoint))
 
 
 RAY_CONNECT_S = 5.0
@@ -251,8 +243,6 @@ def run_ray(config: StudyConfig, pending: Sequence[int], run_dir: Path, settings
             progress: Progress, stop: StopSignals) -> list[Failure]:
     import ray
 
-    from moodcross.records import PartWriter
-
     started_here = start_ray(settings)
     task = ray.remote(num_cpus=1, max_retries=0)(participant_rows)
     refs = {task.remote(config, p): p for p in pending}
@@ -265,29 +255,17 @@ def run_ray(config: StudyConfig, pending: Sequence[int], run_dir: Path, settings
                 continue
             p = refs[ready[0]]
             try:
-                trials, decisions, checkpoint = ray.get(ready[0])
+                records, checkpoint = ray.get(ready[0])
             except Exception as exc:  # a RayTaskError wraps the participant's own error
                 cause = getattr(exc, "cause", None) or exc
                 lines = str(cause).strip().splitlines()
                 failures.append(Failure(p, lines[-1] if lines else type(cause).__name__))
                 continue
-            for path in part_paths(run_dir, p)[:2]:
-                path.unlink(missing_ok=True)
-            writer = PartWriter(run_dir, p)
-            by_trial: dict[int, list] = {}
-            for row in decisions:
-                by_trial.setdefault(row[1], []).append(row)
-            for row in trials:
-                writer.write_trial(row, by_trial.get(row[1], []))
-            writer.close()
-            target = checkpoint_path(run_dir, p)
-            target.parent.mkdir(parents=True, exist_ok=True)
-            partial = target.with_suffix(".tmp")
-            partial.write_bytes(checkpoint)
-            os.replace(partial, target)  # a kill leaves no half-written checkpoint
-            mark_done(run_dir, p, len(trials), len(decisions))
-            for _ in trials:
-                progress.trial()
+            try:
+                store_participant(run_dir, p, records, checkpoint, progress.trial)
+            except MoodcrossError as exc:  # its records differ from those on disk
+                failures.append(Failure(p, str(exc)))
+                continue
             progress.participant_done(p)
     finally:
         if remaining:

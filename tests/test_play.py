@@ -23,7 +23,7 @@ from moodcross import seeds
 from moodcross.cli import main
 from moodcross.config import load_config
 from moodcross.protocol import participant_schedule
-from moodcross.records import DECISION_COLUMNS, TRIAL_COLUMNS
+from moodcross.schema import DECISION_COLUMNS, TRIAL_COLUMNS
 from sumo_net.env import ACTIONS, CrossingEnv
 
 os.environ["SDL_VIDEODRIVER"] = "dummy"

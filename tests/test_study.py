@@ -14,7 +14,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from moodcross.records import DECISION_COLUMNS, TRIAL_COLUMNS
+from moodcross.schema import DECISION_COLUMNS, TRIAL_COLUMNS
 
 SMALL = """
 participants = {participants}
@@ -263,10 +263,3 @@ def test_run_ends_with_the_report_of_its_real_records(tmp_path: Path) -> None:
     moodcross("report", str(out))
     assert json.loads((report / "stats.json").read_text()) == stats
 
-
-def test_the_analysis_reads_the_columns_the_runner_writes() -> None:
-    from moodcross import records
-    from moodcross.analysis import load as analysis_load
-
-    assert tuple(analysis_load.TRIAL_COLUMNS) == records.TRIAL_COLUMNS
-    assert tuple(analysis_load.DECISION_COLUMNS) == records.DECISION_COLUMNS

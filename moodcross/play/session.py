@@ -12,7 +12,8 @@ Study directory (besides the runner's config.toml, manifest.json, parts/, checkp
 trials.csv, decisions.csv): `controls/pNNN/tNNN.csv` and the session log `play/pNNN.json`
 (music, block songs, training and pacing per trial). While a session runs, the agent's state
 after the last recorded trial sits in `parts/pNNN.agent-<trial>.pt`, so `--resume` carries
-on exactly where an interrupted session stopped.
+on exactly where an interrupted session stopped (moodcross.records keeps it with the trial's
+records).
 """
 
 from __future__ import annotations
@@ -35,16 +36,7 @@ from moodcross.errors import MoodcrossError
 from moodcross.play.music import PLACEHOLDER_NOTE, MusicLibrary, MusicPlayer
 from moodcross.play.window import TEXT, WARN, Hud, PlayWindow
 from moodcross.protocol import TrialPlan, participant_schedule
-from moodcross.records import (
-    TRIAL_COLUMNS,
-    PartWriter,
-    _atomic_write,
-    checkpoint_path,
-    mark_done,
-    part_paths,
-    read_lines,
-    repair_parts,
-)
+from moodcross.records import ParticipantFiles, RecordWriter, atomic_write
 from moodcross.session import agent_config, make_env, run_trial
 from moodcross.stopping import blocked_signals
 from sumo_net.env import CrossingEnv
@@ -82,14 +74,6 @@ class Recorder:
         self.rows.append((view.time, view.route_position, view.own_speed, control or "none",
                           "+".join(sorted(held))))
         return control
-
-
-def agent_files(study: Path, participant: int) -> list[Path]:
-    return sorted((study / "parts").glob(f"p{participant:03d}.agent-*.pt*"))
-
-
-def _agent_file(study: Path, participant: int, trial: int) -> Path:
-    return study / "parts" / f"p{participant:03d}.agent-{trial}.pt"
 
 
 class PlaySession:
@@ -190,18 +174,18 @@ class PlaySession:
 
     def run(self) -> int:
         """Play every trial not yet recorded; return the number of recorded trials."""
-        config, study, p = self.config, self.opts.study, self.p
-        kept, _ = repair_parts(study, p)
-        last = int(kept[-1].split(",")[1]) if kept else 0
-        agent = self._agent(last)
-        self.log["sittings"].append({"started": _stamp(), "resumed_after_trial": last,
-                                     "input": str(self.opts.input) if self.opts.input else
-                                     "keyboard/gamepad", "speed": self.opts.speed})
-        writer = PartWriter(study, p)
-        schedule = participant_schedule(config, p)
-        total = sum(1 for t in schedule if not t.warmup)
-        block = None
+        config, p = self.config, self.p
+        files = ParticipantFiles(self.opts.study, p)
+        writer = files.writer()
         try:
+            last = writer.last_kept
+            agent = self._agent(files, last)
+            self.log["sittings"].append({"started": _stamp(), "resumed_after_trial": last,
+                                         "input": str(self.opts.input) if self.opts.input
+                                         else "keyboard/gamepad", "speed": self.opts.speed})
+            schedule = participant_schedule(config, p)
+            total = sum(1 for t in schedule if not t.warmup)
+            block = None
             for plan in schedule:
                 if (plan.warmup and last > 0) or (not plan.warmup and plan.trial <= last):
                     continue  # practice only before the first recorded trial
@@ -219,25 +203,23 @@ class PlaySession:
 
                 self._wait(PAUSE_S, work=record)
                 last = plan.trial
+            writer.finish(agent.save)
         finally:
             writer.close()
-        self._finish(agent)
+        self.log["status"] = "finished"
+        self._save_log()
         return last
 
-    def _agent(self, last: int) -> LearnerPair:
-        study, p = self.opts.study, self.p
+    def _agent(self, files: ParticipantFiles, last: int) -> LearnerPair:
         if last == 0:
-            for old in agent_files(study, p):
-                old.unlink()
+            files.drop_states()
             return LearnerPair(agent_config(self.config, self.spec),
-                               seed=seeds.int_seed(self.config.seed, p, "agent-init"))
-        path = _agent_file(study, p, last)
-        tmp = path.with_name(path.name + ".tmp")
-        if not path.exists() and tmp.exists():
-            tmp.replace(path)  # written whole before the trial's records: it is trial `last`'s
-        if not path.exists():
-            raise MoodcrossError(f"{study}: participant {p} has {last} recorded trials but no "
-                                 f"agent state for trial {last} ({path.name}); cannot resume")
+                               seed=seeds.int_seed(self.config.seed, self.p, "agent-init"))
+        path = files.state_after(last)
+        if path is None:
+            raise MoodcrossError(f"{self.opts.study}: participant {self.p} has {last} recorded "
+                                 f"trials but no agent state for trial {last} "
+                                 f"({files.state(last).name}); cannot resume")
         return LearnerPair.load(path)
 
     def _start_block(self, plan: TrialPlan) -> None:
@@ -261,44 +243,35 @@ class PlaySession:
         self.recorder.rows = []
         self.periods, self._due, self._last = [], None, None
         result = run_trial(self.env, agent, self.config, self.p, plan)
-        outcome = result[0]
-        row = {name: outcome.trial_row[TRIAL_COLUMNS.index(name)]
-               for name in ("av_time", "human_time", "crashed", "timed_out")}
-        self.hud.result = [f"Your time: {_seconds(row['human_time'])}",
-                           f"AV time:   {_seconds(row['av_time'])}"]
-        if row["crashed"]:
+        trial = result[0].trial
+        self.hud.result = [f"Your time: {_seconds(trial.human_time)}",
+                           f"AV time:   {_seconds(trial.av_time)}"]
+        if trial.crashed:
             self.hud.message, self.hud.message_colour = "CRASH!", WARN
             self.hud.result.insert(0, "The cars collided")
-        elif row["timed_out"]:
+        elif trial.timed_out:
             self.hud.result.insert(0, "Time is up")
         return result
 
-    def _record(self, agent: LearnerPair, writer: PartWriter, plan: TrialPlan, outcome,
+    def _record(self, agent: LearnerPair, writer: RecordWriter, plan: TrialPlan, outcome,
                 observations, actions, reward) -> None:
         """After a recorded trial: controls file, training, then the records; the agent's
         state is written whole before the records, so a kill at any moment can resume."""
         study, p = self.opts.study, self.p
         controls = study / "controls" / f"p{p:03d}" / f"t{plan.trial:03d}.csv"
         controls.parent.mkdir(parents=True, exist_ok=True)
-        _atomic_write(controls, _controls_csv(self.recorder.rows))
+        atomic_write(controls, _controls_csv(self.recorder.rows))
         agent.add_trial(observations, actions, reward)
         started = time.perf_counter()
         if self.config.agent.iterations > 0 and (plan.phase == "explore"
                                                  or self.config.train_during_exploitation):
             agent.train()
         train_s = time.perf_counter() - started
-        path = _agent_file(study, p, plan.trial)
-        tmp = path.with_name(path.name + ".tmp")
         periods = self.periods
         # the trial's records, the agent and the session log are committed together: a stop
         # signal arriving meanwhile takes effect once they all agree
         with blocked_signals():
-            agent.save(tmp)
-            writer.write_trial(outcome.trial_row, outcome.decision_rows)
-            tmp.replace(path)
-            for old in agent_files(study, p):
-                if old != path:
-                    old.unlink()
+            writer.write_trial(outcome.trial, outcome.decisions, state=agent.save)
             self.log["trials"].append({
                 "trial": plan.trial, "block": plan.block, "train_s": round(train_s, 4),
                 "steps": len(periods) + 1,
@@ -306,21 +279,9 @@ class PlaySession:
                 "worst_step_s": round(max(periods), 5) if periods else None})
             self._save_log()
 
-    def _finish(self, agent: LearnerPair) -> None:
-        study, p = self.opts.study, self.p
-        checkpoint = checkpoint_path(study, p)
-        checkpoint.parent.mkdir(parents=True, exist_ok=True)
-        agent.save(checkpoint)
-        trials, decisions, _ = part_paths(study, p)
-        mark_done(study, p, len(read_lines(trials)), len(read_lines(decisions)))
-        for old in agent_files(study, p):
-            old.unlink()
-        self.log["status"] = "finished"
-        self._save_log()
-
     def _save_log(self) -> None:
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
-        _atomic_write(self.log_path, json.dumps(self.log, indent=2) + "\n")
+        atomic_write(self.log_path, json.dumps(self.log, indent=2) + "\n")
 
     def close(self, status: str | None = None, stopped_by: str | None = None) -> None:
         """Record how the session ended (`stopped_by`: the signal that stopped it) and free

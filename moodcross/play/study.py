@@ -12,7 +12,7 @@ from pathlib import Path
 
 from moodcross.config import DriverSettings, StudyConfig, diff_configs, load_config, to_toml
 from moodcross.errors import MoodcrossError
-from moodcross.records import is_done, merge_parts, part_paths, read_lines
+from moodcross.records import ParticipantFiles, merge_parts
 from moodcross.rundir import lock, read_manifest, write_manifest
 from moodcross.runner import versions
 
@@ -37,7 +37,7 @@ def study_config(study: Path, config_file: str | None) -> StudyConfig:
 
 
 def recorded_trials(study: Path, participant: int) -> int:
-    return len(read_lines(part_paths(study, participant)[0]))
+    return ParticipantFiles(study, participant).counts()[0]
 
 
 def prepare(study: Path, config: StudyConfig, participant: int, resume: bool) -> None:
@@ -71,7 +71,7 @@ def _prepare(study: Path, config: StudyConfig, participant: int, resume: bool) -
     # one session at a time per study: two would append to the same part files and manifest
     lock(study)
     per_participant = config.blocks * config.trials_per_block
-    if is_done(study, participant, per_participant):
+    if ParticipantFiles(study, participant).is_done(per_participant):
         raise MoodcrossError(f"{study}: participant {participant} is already recorded; "
                              "choose another --participant")
     kept = recorded_trials(study, participant)
@@ -84,7 +84,8 @@ def _prepare(study: Path, config: StudyConfig, participant: int, resume: bool) -
 
 def finished(study: Path, config: StudyConfig) -> list[int]:
     per_participant = config.blocks * config.trials_per_block
-    return [p for p in range(config.participants) if is_done(study, p, per_participant)]
+    return [p for p in range(config.participants)
+            if ParticipantFiles(study, p).is_done(per_participant)]
 
 
 def merge(study: Path, config: StudyConfig) -> list[int]:
