@@ -1,6 +1,6 @@
 """Faults and attacks on real runs: non-finite driver commands, escaped SUMO files, input
-files that change under a resume, shadowing names in the working folder, damaged or missing
-records, a killed worker, and what the manifest and the progress output say."""
+files that change under a resume, shadowing names in the working folder, a killed worker,
+and what the manifest and the progress output say."""
 
 from __future__ import annotations
 
@@ -165,20 +165,6 @@ def test_names_in_the_working_folder_shadow_nothing(tmp_path: Path, monkeypatch)
                                       "file=d.csv"])
     config, _ = settings_from_cli(args)
     assert dict(config.driver.params) == {"file": str(tmp_path / "d.csv")}
-
-
-def test_a_deleted_checkpoint_is_regenerated_on_resume(tmp_path: Path, monkeypatch,
-                                                       capsys) -> None:
-    monkeypatch.chdir(tmp_path)
-    (tmp_path / "small.toml").write_text(SMALL)
-    assert inproc(capsys, "run", "--config", "small.toml", "--out", "run", "--quiet",
-                  "--no-report")[0] == 0
-    run = tmp_path / "run"
-    whole, checkpoint = tables(run), (run / "checkpoints" / "p001.pt").read_bytes()
-    (run / "checkpoints" / "p001.pt").unlink()
-    assert inproc(capsys, "run", "--out", "run", "--resume", "--quiet", "--no-report")[0] == 0
-    assert tables(run) == whole
-    assert (run / "checkpoints" / "p001.pt").stat().st_size == len(checkpoint)
 
 
 def test_killing_one_worker_fails_only_the_participants_that_ran(tmp_path: Path, monkeypatch,

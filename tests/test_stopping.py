@@ -10,6 +10,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -17,6 +18,7 @@ from pathlib import Path
 import pytest
 
 from moodcross.cli import main
+from moodcross.stopping import RunInterrupted, StopSignals, blocked_signals, terminate
 
 TINY = "participants = 4\nblocks = 4\ntrials_per_block = 5\nexplore_blocks = 2\nseed = 11\n"
 
@@ -177,3 +179,51 @@ def test_a_ray_run_stops_too(reference, tmp_path: Path) -> None:
     assert main(["run", "--out", str(out), "--resume", "--quiet", "--no-report",
                  "--workers", "2"]) == 0
     assert tables(out) == whole
+
+
+# -- the pieces, in this process ----------------------------------------------------------
+
+def test_the_first_signal_raises_where_the_main_thread_is_or_only_marks_the_stop() -> None:
+    before = signal.getsignal(signal.SIGTERM)
+    with StopSignals() as stop, pytest.raises(RunInterrupted) as info:
+        signal.raise_signal(signal.SIGTERM)
+    assert info.value.exit_code == 143 and stop.name == "SIGTERM"
+    with StopSignals() as stop:  # the worker phase: the backends drain and end their workers
+        stop.raise_now = False
+        signal.raise_signal(signal.SIGINT)
+        assert stop.signum == signal.SIGINT and stop.exit_code == 130
+    assert signal.getsignal(signal.SIGTERM) == before
+
+
+def test_blocked_signals_hold_a_signal_back_until_the_block_ends() -> None:
+    got: list[int] = []
+    before = signal.signal(signal.SIGTERM, lambda signum, frame: got.append(signum))
+    try:
+        with blocked_signals():  # in this thread: a signal for the thread waits for it
+            signal.pthread_kill(threading.get_ident(), signal.SIGTERM)
+            assert got == [] and signal.SIGTERM in signal.sigpending()
+        assert got == [signal.SIGTERM]
+    finally:
+        signal.signal(signal.SIGTERM, before)
+
+
+def _sleeper(ready, ignore_term: bool) -> None:
+    if ignore_term:
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    ready.set()
+    time.sleep(60)
+
+
+def test_terminate_ends_workers_and_kills_one_that_ignores_sigterm() -> None:
+    import multiprocessing as mp
+
+    ctx = mp.get_context("fork")
+    processes = []
+    for ignore in (False, True):
+        ready = ctx.Event()
+        p = ctx.Process(target=_sleeper, args=(ready, ignore), daemon=True)
+        p.start()
+        assert ready.wait(30)
+        processes.append(p)
+    terminate(processes, wait_s=0.2)
+    assert [p.exitcode for p in processes] == [-signal.SIGTERM, -signal.SIGKILL]
