@@ -27,7 +27,7 @@ from drivers.base import DriverCommand, DriverError
 from moodcross.targets import QUANTITIES, WORLD_PARAMS, Targets, TargetsError
 from sumo_net.errors import NetworkError
 from sumo_net.spec import NetworkSpec, network_table, spec_from_table
-from sumo_net.trial import BRAKE, FAST, SLOW, Trial
+from sumo_net.trial import BRAKE, FAST, SLOW, Trial, TrialSummary
 
 # The paper's protocol around the driving (section III): "about 3 minutes to interact with the
 # system before recording", "a 3 second pause ... between trials", "A 3 second pause before the
@@ -87,7 +87,7 @@ def _measure(trial: Trial, targets: Targets) -> dict[str, float]:
             trial.reset(rng, mood, new_participant=k == 0)
             elapsed, summary = _run(trial, lambda _point, a=actions: int(a.integers(3)))
             explore.append(elapsed)
-            speeds[mood].append(summary["human_mean_speed"])
+            speeds[mood].append(summary.human_mean_speed)
             # the same participant, music and noise with the AV standing: the free passage
             trial.reset(np.random.default_rng([seed, p, k]), mood, new_participant=False)
             human = _human_alone(trial, zone[1], clear[1])
@@ -108,7 +108,7 @@ def _measure(trial: Trial, targets: Targets) -> dict[str, float]:
     }
 
 
-def _run(trial: Trial, policy: Callable[[str], int]) -> tuple[float, dict[str, Any]]:
+def _run(trial: Trial, policy: Callable[[str], int]) -> tuple[float, TrialSummary]:
     point = "start"
     while point != "end":
         _, point = trial.step(policy(point))
