@@ -93,10 +93,6 @@ class Record:
         """Each column's rule, in column order."""
         return {f.name: f.metadata["column"] for f in fields(cls)}  # type: ignore[arg-type]
 
-    @classmethod
-    def _sourced(cls, source: Source) -> tuple[str, ...]:
-        return _sourced(cls, source)
-
 
 @functools.cache
 def _sourced(record: type[Record], source: Source) -> tuple[str, ...]:
@@ -131,8 +127,8 @@ class TrialRecord(Record):
     def of(cls, plan: Any, summary: Any, **given: Any) -> TrialRecord:
         """The record of a finished trial: the plan's and the summary's fields by name,
         `given` the rest (participant, n_decisions)."""
-        values = {name: getattr(plan, name) for name in cls._sourced("plan")}
-        values.update((name, getattr(summary, name)) for name in cls._sourced("summary"))
+        values = {name: getattr(plan, name) for name in _sourced(cls, "plan")}
+        values.update((name, getattr(summary, name)) for name in _sourced(cls, "summary"))
         return cls(**values, **given)
 
 
@@ -160,9 +156,9 @@ class DecisionRecord(Record):
            **given: Any) -> DecisionRecord:
         """The record of a decision: the observation's entries by name, the Q-values by
         action (`q_fast` is `q_values["FAST"]`; None: a random action), `given` the rest."""
-        values = {name: observation[name] for name in cls._sourced("observation")}
+        values = {name: observation[name] for name in _sourced(cls, "observation")}
         values.update((name, None if q_values is None else q_values[name[2:].upper()])
-                      for name in cls._sourced("q"))
+                      for name in _sourced(cls, "q"))
         return cls(**values, **given)
 
 
