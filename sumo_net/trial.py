@@ -9,35 +9,53 @@ the generator handed to `reset` (the env's `np_random`).
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, fields
 from typing import Any
 
 import numpy as np
 
 from drivers.base import Driver, DriverCommand, Mood
-from drivers.registry import load_driver, make_driver
+from drivers.registry import DriverChoice, load_driver, make_driver
 from sumo_net.errors import NetworkError
 from sumo_net.spec import NetworkSpec, load_network
-from sumo_net.timing import BRAKE_WAIT
+from sumo_net.task import ACTIONS, BRAKE, FAST, SLOW, car_reward, target_speeds
+from sumo_net.timing import BRAKE_WAIT, BRAKE_WAIT_FROM
 from sumo_net.world import Snapshot, World
 
-ACTIONS = ("FAST", "SLOW", "BRAKE")
-FAST, SLOW, BRAKE = range(3)
-# When the 3-5 s wait after a BRAKE starts: "stop" (once the AV has stopped, the paper's "after
-# waiting": docs/design.md) or "command" (from the BRAKE command itself).
-BRAKE_WAIT_FROM = ("stop", "command")
-CRASH_PENALTY = 100.0  # the paper's r = -t - 100 * crashed
+__all__ = ["ACTIONS", "BRAKE", "BRAKE_WAIT", "BRAKE_WAIT_FROM", "FAST", "PARKED", "SLOW",
+           "Trial", "car_reward", "check_brake_wait_from", "network_spec"]
 
-
-def car_reward(finish_time: float | None, elapsed: float, crashed: bool, timed_out: bool,
-               timeout_penalty: float) -> float:
-    """A car's episode reward: minus its completion time (the elapsed time if it did not
-    finish), minus the crash penalty, minus the timeout penalty if it was itself unfinished
-    at the limit."""
-    t = finish_time if finish_time is not None else elapsed
-    return -t - CRASH_PENALTY * float(crashed) - timeout_penalty * float(timed_out)
 PARKED = DriverCommand.forward(0.0)
 
 SnapListener = Callable[[Snapshot], None]
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class TrialSummary:
+    """A finished trial. The study's trial record copies the fields it shares with this one
+    by name (moodcross.schema), so a new field here and there is a new trials.csv column.
+    A field also reads by name, `summary["crashed"]`, as `info["summary"]` always has."""
+
+    mood: str  # the music's
+    sumo_seed: int
+    av_time: float | None  # s from the start to the end of its route; None: not finished
+    human_time: float | None
+    crashed: bool
+    timed_out: bool  # the trial reached the time limit with either car unfinished
+    av_timed_out: bool  # that car was unfinished at the limit
+    human_timed_out: bool
+    av_mean_speed: float  # m/s, time-averaged while the car was on its route (0: never)
+    human_mean_speed: float
+    reward: float  # the AV's episode reward (`car_reward`)
+    decisions: tuple[dict[str, Any], ...]  # each AV decision's point, action and time
+
+    def __getitem__(self, name: str) -> Any:
+        if name not in _SUMMARY_FIELDS:
+            raise KeyError(name)
+        return getattr(self, name)
+
+
+_SUMMARY_FIELDS = frozenset(f.name for f in fields(TrialSummary))
 
 
 def network_spec(network: NetworkSpec | str | None, av_route: Sequence[str] | None = None,
@@ -65,23 +83,24 @@ def check_brake_wait_from(value: str) -> None:
 class Trial:
     """The simulation of one env: opens this process's libsumo `World` (only one per process)."""
 
-    def __init__(self, spec: NetworkSpec, driver: str = "mood",
+    def __init__(self, spec: NetworkSpec, driver: DriverChoice = "mood",
                  driver_params: Mapping[str, Any] | None = None, driver_seed: int | None = None,
                  brake_wait_from: str = "stop") -> None:
+        """`driver`: the human driver's name or its factory (`drivers.registry`)."""
         check_brake_wait_from(brake_wait_from)
         # an unknown driver fails here, not at the first reset; kept, because a participant
         # may be drawn on every seeded reset and an entry-point lookup costs ~2 ms
         self._factory = load_driver(driver)
         self.spec = spec
         self.brake_wait_from = brake_wait_from
-        self._driver_name = driver
+        self._driver = driver
         self._driver_params = dict(driver_params or {})
         self.fixed_participant = driver_seed is not None
         self.driver: Driver | None = None
         if driver_seed is not None:
             self.driver = make_driver(driver, self._driver_params,
                                       np.random.default_rng(driver_seed))
-        self._speeds = (spec.fast_speed, spec.slow_speed, 0.0)
+        self._speeds = target_speeds(spec)
         self.rng = np.random.default_rng()
         self.world = World(spec)  # last: nothing above holds a simulation
 
@@ -98,7 +117,7 @@ class Trial:
         # generator alike whether or not it draws a participant: same seed, same episode.
         traits_rng, trial_rng = rng.spawn(2)
         if self.driver is None:
-            self.driver = make_driver(self._driver_name, self._driver_params, traits_rng)
+            self.driver = make_driver(self._driver, self._driver_params, traits_rng)
         elif new_participant and not self.fixed_participant:
             # same factory and parameters as the first participant's (checked by make_driver)
             self.driver = self._factory(dict(self._driver_params), traits_rng)
@@ -178,29 +197,29 @@ class Trial:
                     break
         return self.snap, self.point
 
-    def summary(self) -> dict[str, Any]:
-        """The finished trial's summary (the study's trial record reads these keys)."""
+    def summary(self) -> TrialSummary:
+        """The finished trial's summary."""
         snap = self.snap
         av_time = self.world.av_finish_time
         human_time = self.world.human_finish_time
         # The AV's reward is its own: the human still driving at the limit costs it nothing.
         av_timed_out = snap.timed_out and av_time is None
         sums, steps = self._speed_sums, self._speed_steps
-        return {
-            "mood": self.mood.value,
-            "sumo_seed": self.sumo_seed,
-            "av_time": av_time,
-            "human_time": human_time,
-            "crashed": bool(snap.crashed),
-            "timed_out": bool(snap.timed_out),
-            "av_timed_out": bool(av_timed_out),
-            "human_timed_out": bool(snap.timed_out and human_time is None),
-            "av_mean_speed": sums[0] / steps[0] if steps[0] else 0.0,
-            "human_mean_speed": sums[1] / steps[1] if steps[1] else 0.0,
-            "reward": car_reward(av_time, snap.time, snap.crashed, av_timed_out,
-                                 self.spec.timeout_penalty),
-            "decisions": list(self.decisions),
-        }
+        return TrialSummary(
+            mood=self.mood.value,
+            sumo_seed=self.sumo_seed,
+            av_time=av_time,
+            human_time=human_time,
+            crashed=bool(snap.crashed),
+            timed_out=bool(snap.timed_out),
+            av_timed_out=bool(av_timed_out),
+            human_timed_out=bool(snap.timed_out and human_time is None),
+            av_mean_speed=sums[0] / steps[0] if steps[0] else 0.0,
+            human_mean_speed=sums[1] / steps[1] if steps[1] else 0.0,
+            reward=car_reward(av_time, snap.time, snap.crashed, av_timed_out,
+                              self.spec.timeout_penalty),
+            decisions=tuple(self.decisions),
+        )
 
     def close(self) -> None:
         self.world.close()
