@@ -32,11 +32,6 @@ def _is_user_error(exc: BaseException) -> bool:
     return isinstance(exc, tuple(classes))
 
 
-def looks_like_file(net: str) -> bool:
-    """A `--net` value naming a file (a spec .toml or a .net.xml), not a shipped name."""
-    return net.endswith((".toml", ".xml")) or os.sep in net or "/" in net
-
-
 def _network_error(message: str) -> Exception:
     from sumo_net.errors import NetworkError  # on use: the module loads sumo_net
 
@@ -59,25 +54,6 @@ def study_flags(parser: argparse.ArgumentParser,
                         help="human edges (with a bare .net.xml)")
     parser.add_argument("--junction", help="pick both routes to cross at this junction ID "
                         "(instead of --av-route/--human-route; check-net NET lists them)")
-
-
-def network_overrides(args: argparse.Namespace) -> dict[str, object]:
-    """`apply_overrides` keywords for the route flags: routes and a junction exclude each
-    other, so a flag of one kind clears the other kind set in a config file. A `--net` file
-    that does not exist is reported as missing first, before anything about its routes."""
-    if args.net is not None and looks_like_file(args.net) and not os.path.exists(args.net):
-        raise _network_error(f"{args.net}: file not found")
-    if args.junction is not None and (args.av_route or args.human_route):
-        raise _network_error("give --junction or --av-route/--human-route, not both")
-    av = tuple(args.av_route) if args.av_route else None
-    human = tuple(args.human_route) if args.human_route else None
-    junction = args.junction
-    if junction is not None and av is None and human is None:
-        av = human = ()
-    elif junction is None and (av is not None or human is not None):
-        junction = ""
-    return {"network_av_route": av, "network_human_route": human,
-            "network_junction": junction}
 
 
 def cmd_check_net(args: argparse.Namespace) -> int:

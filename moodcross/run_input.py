@@ -7,6 +7,7 @@ second instead of after torch's import."""
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -38,8 +39,6 @@ def settings_from_cli(args: argparse.Namespace) -> tuple[StudyConfig, RunSetting
     _check_run_flags(args)
     config = _base_config(args)
     params = _driver_params(args, config)
-    from moodcross.cli import network_overrides
-
     net = args.net
     if net is not None and looks_like_path(net):
         net = str(Path(net).expanduser().absolute())
@@ -50,6 +49,33 @@ def settings_from_cli(args: argparse.Namespace) -> tuple[StudyConfig, RunSetting
     if args.resume:
         _check_resumed_code(config.driver.name, args.driver, Path(args.out))
     return config, _run_settings(args)
+
+
+def looks_like_file(net: str) -> bool:
+    """A `--net` value naming a file (a spec .toml or a .net.xml), not a shipped name."""
+    return net.endswith((".toml", ".xml")) or os.sep in net or "/" in net
+
+
+def network_overrides(args: argparse.Namespace) -> dict[str, object]:
+    """`apply_overrides` keywords for the route flags (of `run` and `play`): routes and a
+    junction exclude each other, so a flag of one kind clears the other kind set in a config
+    file. A `--net` file that does not exist is reported as missing first, before anything
+    about its routes."""
+    from sumo_net.errors import NetworkError  # on use: the module loads sumo_net
+
+    if args.net is not None and looks_like_file(args.net) and not os.path.exists(args.net):
+        raise NetworkError(f"{args.net}: file not found")
+    if args.junction is not None and (args.av_route or args.human_route):
+        raise NetworkError("give --junction or --av-route/--human-route, not both")
+    av = tuple(args.av_route) if args.av_route else None
+    human = tuple(args.human_route) if args.human_route else None
+    junction = args.junction
+    if junction is not None and av is None and human is None:
+        av = human = ()
+    elif junction is None and (av is not None or human is not None):
+        junction = ""
+    return {"network_av_route": av, "network_human_route": human,
+            "network_junction": junction}
 
 
 def _check_run_flags(args: argparse.Namespace) -> None:

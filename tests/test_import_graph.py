@@ -17,15 +17,12 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("moodcross", "sumo_net", "drivers", "av_agent")
 COVERED_FULLY = "moodcross.analysis"
 
-# Outside the analysis package, what the project still has (moodcross 0.2): the CLI borrows
-# `network_overrides` from cli.py into runner.py and play/cli.py, which cli.py imports; and
-# play/session.py writes through records' private `_atomic_write`. Nothing may join them; an
-# entry that no longer occurs must be removed, so the list can only shrink.
-KNOWN_CIRCLES = (
-    frozenset({"moodcross.cli", "moodcross.play.cli", "moodcross.play.study",
-               "moodcross.runner", "moodcross.sweep"}),
-)
-KNOWN_PRIVATE = {("moodcross.play.session", "moodcross.records", "_atomic_write")}
+# Circles and borrowed private names the project still has outside the analysis package:
+# none (the route flags' `network_overrides` moved from cli.py to run_input.py, and play
+# writes through records' public API). Nothing may join them; an entry that no longer occurs
+# must be removed, so the lists can only shrink.
+KNOWN_CIRCLES: tuple[frozenset[str], ...] = ()
+KNOWN_PRIVATE: set[tuple[str, str, str]] = set()
 
 Edges = dict[str, dict[str, str]]  # module -> imported module -> "file:line" of one import
 

@@ -58,7 +58,7 @@ def play_from_cli(args: argparse.Namespace) -> int:
         if key.strip() == "input":
             raise ConfigError("give a key timeline with --input FILE, not --driver-param input")
         params[key.strip()] = value.strip()
-    from moodcross.cli import network_overrides
+    from moodcross.run_input import network_overrides
 
     net = args.net
     if net is not None and Path(net).exists():
