@@ -62,6 +62,13 @@ def test_pinned_values() -> None:
     assert int_seed(0, 3, "env", 1) == 2016735365  # recorded trial 1
     assert int_seed(0, 3, "env", 192) == 2133109474  # the paper's last trial
     assert int_seed(0, 3, "env", 0, 1) == 1602079813  # warm-up trial -1
+    # the report's robustness check: subsample i of 16 of 22 participants (test_analysis
+    # ties moodcross.analysis.power to this stream)
+    ids = np.arange(22)
+    first, last = (sorted(study_stream(0, "subsample", i).choice(ids, size=16, replace=False))
+                   for i in (0, 9))
+    assert first == [0, 1, 3, 4, 5, 6, 9, 10, 12, 13, 14, 15, 17, 18, 20, 21]
+    assert last == [2, 3, 4, 5, 6, 7, 9, 10, 11, 12, 13, 14, 15, 17, 19, 21]
 
 
 def test_participant_seeds_do_not_depend_on_the_others() -> None:
