@@ -18,14 +18,14 @@ PACKAGES = ("moodcross", "sumo_net", "drivers", "av_agent")
 COVERED_FULLY = "moodcross.analysis"
 
 # Outside the analysis package, what the project still has (moodcross 0.2): the CLI borrows
-# `network_overrides` from cli.py into runner.py and play/cli.py, which cli.py imports; and
-# play/session.py writes through records' private `_atomic_write`. Nothing may join them; an
-# entry that no longer occurs must be removed, so the list can only shrink.
+# `network_overrides` from cli.py into runner.py and play/cli.py, which cli.py imports.
+# Nothing may join it; an entry that no longer occurs must be removed, so the list can only
+# shrink.
 KNOWN_CIRCLES = (
     frozenset({"moodcross.cli", "moodcross.play.cli", "moodcross.play.study",
                "moodcross.runner", "moodcross.sweep"}),
 )
-KNOWN_PRIVATE = {("moodcross.play.session", "moodcross.records", "_atomic_write")}
+KNOWN_PRIVATE: set[tuple[str, str, str]] = set()
 
 Edges = dict[str, dict[str, str]]  # module -> imported module -> "file:line" of one import
 

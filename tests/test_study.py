@@ -15,6 +15,7 @@ import pandas as pd
 import pytest
 
 from moodcross.schema import DECISION_COLUMNS, TRIAL_COLUMNS
+from sumo_net.spec import load_network
 
 SMALL = """
 participants = {participants}
@@ -61,8 +62,12 @@ def test_small_run_writes_the_documented_tables(tmp_path: Path) -> None:
     assert set(trials.phase) == {"explore", "unaware", "aware"}
     assert (trials.groupby("participant").phase.value_counts().unstack()
             == pd.DataFrame({"aware": [3, 3], "explore": [6, 6], "unaware": [3, 3]})).all().all()
-    finished = trials[trials.crashed == 0]
-    assert finished.av_time.between(5, 60).all() and finished.human_time.notna().all()
+    spec = load_network()  # the run's network: no AV finishes faster than its drive at FAST
+    fastest = (spec.av_finish_arc - spec.av.depart_arc) / spec.fast_speed
+    finished = trials[(trials.crashed == 0) & (trials.av_timed_out == 0)]
+    assert finished.av_time.between(fastest, spec.max_trial_time).all()
+    assert trials[trials.crashed == 0].human_time.notna().all()
+    assert trials[trials.av_timed_out == 1].av_time.isna().all()
     assert trials[trials.crashed == 1].av_time.isna().all()
     assert (trials.reward <= -trials.av_time.fillna(0)).all()
     assert trials.n_decisions.sum() == len(decisions)
