@@ -67,12 +67,12 @@ def test_a_tiny_dose_response_sweep_draws_its_figure(tmp_path: Path) -> None:
 
     from moodcross.analysis.dose import dose_table
 
-    (tmp_path / "tiny.toml").write_text("participants = 3\nblocks = 4\ntrials_per_block = 2\n"
+    (tmp_path / "tiny.toml").write_text("participants = 4\nblocks = 4\ntrials_per_block = 4\n"
                                         "explore_blocks = 2\nseed = 5\n")
     shipped = (Path(__file__).parents[1] / "moodcross" / "sweeps" / "dose_response.toml")
     assert '"driver.params.music_effect" = [0.0, 0.5, 1.0, 1.5, 2.0, 3.0]' in shipped.read_text()
     sweep = tmp_path / "dose.toml"
-    sweep.write_text('base = "tiny.toml"\n[axes]\n"driver.params.music_effect" = [0.0, 2.0]\n')
+    sweep.write_text('base = "tiny.toml"\n[axes]\n"driver.params.music_effect" = [0.0, 3.0]\n')
     assert main(["sweep", str(sweep), "--out", str(tmp_path / "runs"), "--quiet",
                  "--workers", "1"]) == 0
     figure = tmp_path / "runs" / "comparison" / "dose_response.png"
@@ -81,9 +81,11 @@ def test_a_tiny_dose_response_sweep_draws_its_figure(tmp_path: Path) -> None:
         rows = list(csv.DictReader(fh))
     assert {"human_time_effect_s", "gain_participant_sad_ci_low_s"} <= set(rows[0])
     table = dose_table([{k: _number(v) for k, v in r.items()} for r in rows])
-    assert [t["music_effect"] for t in table] == [0.0, 2.0]
-    # at 0 the measured human effect is noise around 0 (the AV's random actions differ);
-    # at 2 sad people drive clearly slower
+    assert [t["music_effect"] for t in table] == [0.0, 3.0]
+    # At 0 the measured human effect is noise (which trials were sad and what the random AV
+    # did there); both runs share those random numbers, so at 3 sad people cross slower and
+    # drive slower than the same noise gives at 0.
+    assert table[1]["human_time_effect_s"] > max(0.0, table[0]["human_time_effect_s"])
     assert table[1]["human_speed_effect_ms"] < min(0.0, table[0]["human_speed_effect_ms"])
 
 
