@@ -86,13 +86,14 @@ def _commit() -> str | None:
     return head + ("-dirty" if dirty else "")
 
 
-def input_files(config: StudyConfig) -> list[tuple[str, Path]]:
-    """(role, path) of every file the run reads besides its own run directory."""
+def input_files(config: StudyConfig, spec: NetworkSpec | None = None) -> list[tuple[str, Path]]:
+    """(role, path) of every file the run reads besides its own run directory; `spec`, the
+    study's network if already loaded."""
     from drivers.registry import input_paths
     from sumo_net.netbuild import NETWORKS_DIR
 
     name = config.network.spec
-    spec = study_network(config)
+    spec = spec or study_network(config)
     files = [("network.net", spec.net_file)]
     if not name.endswith(".net.xml"):  # the spec file: a path, or a shipped network's own
         files.insert(0, ("network.spec", Path(name) if looks_like_path(name)
@@ -114,7 +115,7 @@ def run_study(config: StudyConfig, settings: RunSettings, *, report: bool = Fals
     checks before it imports torch); None checks here."""
     # a bad network or driver fails here, in one line, before any worker
     spec = checked if checked is not None else check_study(config, settings)
-    inputs = rundir.hash_inputs(input_files(config))
+    inputs = rundir.hash_inputs(input_files(config, spec))
     # Ray joined (in seconds, or one line) before the run directory is touched
     ray_started = settings.backend == "ray" and start_ray(settings)
     out = settings.out if settings.out is not None else default_out(config)
@@ -165,7 +166,7 @@ def _execute(config: StudyConfig, settings: RunSettings, out: Path,
                 cwd=os.getcwd(), commit=_commit(), versions=versions(), inputs=inputs,
                 junction_control=spec.junction_control, network_warnings=list(spec.warnings))
             stop.on_abort = lambda: end("interrupted", resume=resume_command(run_dir))
-            _run_participants(config, settings, run_dir, stop, progress)
+            _run_participants(config, settings, run_dir, stop, progress, spec)
             merge_parts(run_dir, config.participants)
             _warn_timeouts(run_dir, spec)
             if report:
@@ -234,7 +235,8 @@ def timeout_warning(av_share: float, human_share: float, limit: float) -> str | 
 
 
 def _run_participants(config: StudyConfig, settings: RunSettings, run_dir: Path,
-                      stop: StopSignals, advance: Callable[[int], None] | None) -> None:
+                      stop: StopSignals, advance: Callable[[int], None] | None,
+                      spec: NetworkSpec) -> None:
     per_participant = config.blocks * config.trials_per_block
     pending = [p for p in range(config.participants)
                if not ParticipantFiles(run_dir, p).is_done(per_participant)]
@@ -248,10 +250,10 @@ def _run_participants(config: StudyConfig, settings: RunSettings, run_dir: Path,
     stop.raise_now = False  # from here the backends drain and end their workers
     try:
         if settings.backend == "ray":
-            failures = run_ray(config, pending, run_dir, settings, progress, stop)
+            failures = run_ray(config, pending, run_dir, settings, progress, stop, spec)
         else:
             workers = max(1, min(settings.worker_count(), len(pending) or 1))
-            failures = run_processes(config, pending, run_dir, workers, progress, stop)
+            failures = run_processes(config, pending, run_dir, workers, progress, stop, spec)
     finally:
         progress.close()
         stop.raise_now = True
