@@ -85,3 +85,14 @@ def small_run(root: Path, participants: int) -> Path:
     assert main(["run", "--config", str(root / "small.toml"), "--out", str(out), "--quiet",
                  "--no-report", "--workers", "1"]) == 0
     return out
+
+
+def heavy_modules_after(imports: str, heavy: tuple[str, ...] = ("torch", "libsumo")) -> list[str]:
+    """Which of `heavy` a fresh interpreter has loaded after `import {imports}`."""
+    import sys
+
+    code = (f"import sys, {imports}; "
+            f"print(','.join(m for m in {heavy!r} if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout
+    return [m for m in out.strip().split(",") if m]

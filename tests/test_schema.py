@@ -5,8 +5,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -34,6 +32,7 @@ from sumo_net.env import ACTIONS as ENV_ACTIONS
 from sumo_net.env import OBSERVATION, CrossingEnv
 from sumo_net.trial import TrialSummary
 from sumo_net.world import DECISION_POINTS
+from tests.conftest import heavy_modules_after
 
 
 def _sourced(record: type, source: str) -> set[str]:
@@ -122,8 +121,5 @@ def _check_same(read: dict, written: dict) -> None:
 
 
 def test_the_schema_imports_neither_torch_nor_libsumo() -> None:
-    code = ("import sys, moodcross.schema, moodcross.analysis.load; "
-            "print([m for m in ('torch', 'libsumo', 'sumo_net') if m in sys.modules])")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True).stdout
-    assert out.strip() == "[]"
+    assert heavy_modules_after("moodcross.schema, moodcross.analysis.load",
+                               ("torch", "libsumo", "sumo_net")) == []

@@ -3,9 +3,6 @@ av_agent.observation), the reward in both modes, the reset options; on real SUMO
 
 from __future__ import annotations
 
-import subprocess
-import sys
-
 import numpy as np
 import pytest
 
@@ -15,6 +12,7 @@ from sumo_net.env import CrossingEnv
 from sumo_net.spec import load_network
 from sumo_net.task import EpisodeReward, car_reward, mood_option, observation_scale
 from sumo_net.world import Snapshot
+from tests.conftest import heavy_modules_after
 
 pytestmark = pytest.mark.usefixtures("no_world_left_open")
 
@@ -99,8 +97,5 @@ def test_reset_options_refused_or_warned_by_the_env_s_choice() -> None:
 
 def test_the_envs_import_no_torch() -> None:
     """The env reads the observation's names from av_agent without loading the learner."""
-    code = ("import sys, sumo_net.env, sumo_net.env_worker, sumo_net.pz; "
-            "print('torch' in sys.modules)")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True).stdout
-    assert out.strip() == "False"
+    assert heavy_modules_after("sumo_net.env, sumo_net.env_worker, sumo_net.pz",
+                               ("torch",)) == []
