@@ -133,7 +133,7 @@ def _describe_exc(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
 
 
-def input_paths(name: str, params: Mapping[str, Any] | None) -> dict[str, Path]:
+def input_paths(name: DriverChoice, params: Mapping[str, Any] | None) -> dict[str, Path]:
     """The files a driver reads: each parameter its factory declares as a `Path` (through a
     `parameters` attribute naming its parameter dataclass), given or defaulted."""
     try:

@@ -116,11 +116,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     # every mistake in the flags, the config, the network or the driver fails here, before
     # torch's import (seconds) is paid for
     config, settings = settings_from_cli(args)
-    spec = check_study(config, settings)
+    checked = check_study(config, settings)
     _preload(args)
     from moodcross.runner import run_from_cli
 
-    return run_from_cli(config, settings, spec, report=not args.no_report)
+    return run_from_cli(config, settings, checked, report=not args.no_report)
 
 
 def cmd_report(args: argparse.Namespace) -> int:

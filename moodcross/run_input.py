@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -24,6 +25,7 @@ from moodcross.config import (
 )
 
 if TYPE_CHECKING:
+    from drivers.registry import DriverFactory
     from sumo_net.spec import NetworkSpec
 
 MAX_TRIALS = 1_000_000  # a study's recorded trials (participants x blocks x trials_per_block)
@@ -142,10 +144,22 @@ def _run_settings(args: argparse.Namespace) -> RunSettings:
 
 # -- the study -------------------------------------------------------------------------------
 
-def check_study(config: StudyConfig, settings: RunSettings) -> NetworkSpec:
-    """The study's network, loaded and checked; raises the package's error (one line) if the
-    network does not load, the driver cannot be made with its parameters, or the study is
-    too large. The network's warnings and a large study's duration go to stderr."""
+@dataclass(frozen=True)
+class CheckedStudy:
+    """What a study runs on, resolved once from its config before any worker starts: the
+    network spec and the driver factory its name names (both go to every worker as they
+    are, so no worker reads the network or looks the driver up again)."""
+
+    spec: NetworkSpec
+    driver: DriverFactory
+
+
+def check_study(config: StudyConfig, settings: RunSettings) -> CheckedStudy:
+    """The study's network and driver, loaded and checked; raises the package's error (one
+    line) if the network does not load, the driver cannot be made with its parameters, or
+    the study is too large. The network's warnings and a large study's duration go to
+    stderr."""
+    from drivers.registry import load_driver
     from sumo_net.spec import load_network  # on use: sumo_net loads gymnasium and numpy
 
     net = config.network  # as moodcross.session.study_network loads it
@@ -153,18 +167,20 @@ def check_study(config: StudyConfig, settings: RunSettings) -> NetworkSpec:
                         human_route=net.human_route or None, junction=net.junction or None)
     for warning in spec.warnings:
         print(f"moodcross: warning: {spec.name}: {warning}", file=sys.stderr)
-    validate_driver(config, spec.step_length)
+    factory = load_driver(config.driver.name)
+    validate_driver(config, spec.step_length, factory)
     check_size(config, settings)
-    return spec
+    return CheckedStudy(spec, factory)
 
 
-def validate_driver(config: StudyConfig, step_length: float) -> None:
+def validate_driver(config: StudyConfig, step_length: float,
+                    factory: DriverFactory | None = None) -> None:
     """Make the driver once (its name and parameters checked) and let it check the step."""
     import numpy as np
 
     from drivers.registry import make_driver
 
-    driver = make_driver(config.driver.name, dict(config.driver.params),
+    driver = make_driver(factory or config.driver.name, dict(config.driver.params),
                          np.random.default_rng(0))
     check_step = getattr(driver, "check_step", None)  # e.g. a replay recorded at another step
     if callable(check_step):

@@ -31,7 +31,7 @@ from moodcross.config import RunSettings, StudyConfig, looks_like_path
 from moodcross.errors import MoodcrossError
 from moodcross.progress import Progress
 from moodcross.records import ParticipantFiles, merge_parts
-from moodcross.run_input import check_study
+from moodcross.run_input import CheckedStudy, check_study
 from moodcross.session import study_network
 from moodcross.stopping import RunInterrupted, StopSignals
 from moodcross.workers import run_processes, run_ray, start_ray
@@ -86,41 +86,43 @@ def _commit() -> str | None:
     return head + ("-dirty" if dirty else "")
 
 
-def input_files(config: StudyConfig, spec: NetworkSpec | None = None) -> list[tuple[str, Path]]:
-    """(role, path) of every file the run reads besides its own run directory; `spec`, the
-    study's network if already loaded."""
+def input_files(config: StudyConfig, checked: CheckedStudy | None = None
+                ) -> list[tuple[str, Path]]:
+    """(role, path) of every file the run reads besides its own run directory; `checked`,
+    the study's network and driver if already resolved."""
     from drivers.registry import input_paths
     from sumo_net.netbuild import NETWORKS_DIR
 
     name = config.network.spec
-    spec = spec or study_network(config)
+    spec = checked.spec if checked is not None else study_network(config)
     files = [("network.net", spec.net_file)]
     if not name.endswith(".net.xml"):  # the spec file: a path, or a shipped network's own
         files.insert(0, ("network.spec", Path(name) if looks_like_path(name)
                          else NETWORKS_DIR / name / f"{name}.toml"))
     if spec.route_file is not None:
         files.append(("network.routes", spec.route_file))
-    for name, path in input_paths(config.driver.name, dict(config.driver.params)).items():
+    driver = checked.driver if checked is not None else config.driver.name
+    for name, path in input_paths(driver, dict(config.driver.params)).items():
         files.append((f"driver.params.{name}", path))
     return files
 
 
 def run_study(config: StudyConfig, settings: RunSettings, *, report: bool = False,
               progress: Callable[[int], None] | None = None,
-              checked: NetworkSpec | None = None) -> Path:
+              checked: CheckedStudy | None = None) -> Path:
     """Run (or resume) the study; return the run directory with its final tables (and its
     report, if asked). Everything is checked before the run directory is touched.
     `progress`, if given, replaces the run's own progress output (see `Progress`).
     `checked`: what `check_study` returned for this config and settings (the command line
     checks before it imports torch); None checks here."""
     # a bad network or driver fails here, in one line, before any worker
-    spec = checked if checked is not None else check_study(config, settings)
-    inputs = rundir.hash_inputs(input_files(config, spec))
+    checked = checked if checked is not None else check_study(config, settings)
+    inputs = rundir.hash_inputs(input_files(config, checked))
     # Ray joined (in seconds, or one line) before the run directory is touched
     ray_started = settings.backend == "ray" and start_ray(settings)
     out = settings.out if settings.out is not None else default_out(config)
     try:
-        return _execute(config, settings, out, inputs, report, spec, progress)
+        return _execute(config, settings, out, inputs, report, checked, progress)
     finally:
         rundir.unlock(out)
         if ray_started:
@@ -130,8 +132,9 @@ def run_study(config: StudyConfig, settings: RunSettings, *, report: bool = Fals
 
 
 def _execute(config: StudyConfig, settings: RunSettings, out: Path,
-             inputs: dict[str, dict[str, str]], report: bool, spec: NetworkSpec,
+             inputs: dict[str, dict[str, str]], report: bool, checked: CheckedStudy,
              progress: Callable[[int], None] | None) -> Path:
+    spec = checked.spec
     # the handlers are installed before the run directory is touched, so a Ctrl-C at any
     # moment is one line, and once the manifest says `running` it never stays so
     with StopSignals() as stop:
@@ -166,7 +169,7 @@ def _execute(config: StudyConfig, settings: RunSettings, out: Path,
                 cwd=os.getcwd(), commit=_commit(), versions=versions(), inputs=inputs,
                 junction_control=spec.junction_control, network_warnings=list(spec.warnings))
             stop.on_abort = lambda: end("interrupted", resume=resume_command(run_dir))
-            _run_participants(config, settings, run_dir, stop, progress, spec)
+            _run_participants(config, settings, run_dir, stop, progress, checked)
             merge_parts(run_dir, config.participants)
             _warn_timeouts(run_dir, spec)
             if report:
@@ -236,7 +239,7 @@ def timeout_warning(av_share: float, human_share: float, limit: float) -> str | 
 
 def _run_participants(config: StudyConfig, settings: RunSettings, run_dir: Path,
                       stop: StopSignals, advance: Callable[[int], None] | None,
-                      spec: NetworkSpec) -> None:
+                      checked: CheckedStudy) -> None:
     per_participant = config.blocks * config.trials_per_block
     pending = [p for p in range(config.participants)
                if not ParticipantFiles(run_dir, p).is_done(per_participant)]
@@ -250,10 +253,11 @@ def _run_participants(config: StudyConfig, settings: RunSettings, run_dir: Path,
     stop.raise_now = False  # from here the backends drain and end their workers
     try:
         if settings.backend == "ray":
-            failures = run_ray(config, pending, run_dir, settings, progress, stop, spec)
+            failures = run_ray(config, pending, run_dir, settings, progress, stop, checked)
         else:
             workers = max(1, min(settings.worker_count(), len(pending) or 1))
-            failures = run_processes(config, pending, run_dir, workers, progress, stop, spec)
+            failures = run_processes(config, pending, run_dir, workers, progress, stop,
+                                     checked)
     finally:
         progress.close()
         stop.raise_now = True
@@ -294,7 +298,7 @@ def _stamp(t: float) -> str:
 
 # -- the command line ------------------------------------------------------------------------
 
-def run_from_cli(config: StudyConfig, settings: RunSettings, checked: NetworkSpec, *,
+def run_from_cli(config: StudyConfig, settings: RunSettings, checked: CheckedStudy, *,
                  report: bool) -> int:
     """`moodcross run` once its input is checked (moodcross.run_input): the study, then its
     summary table."""

@@ -93,10 +93,12 @@ def run_participant(config: StudyConfig, participant: int, sink: Sink,
                     tick: Callable[[], None] | None = None,
                     spec: NetworkSpec | None = None,
                     watch: Callable[[TrialPlan, CrossingEnv], None] | None = None,
-                    last_trial: int | None = None) -> LearnerPair:
+                    last_trial: int | None = None,
+                    driver: DriverChoice | None = None) -> LearnerPair:
     """Run one participant's whole schedule; return the trained learner pair. `watch(plan,
     env)` is called before each trial (moodcross.resim attaches step listeners with it);
-    `last_trial` stops after that recorded trial (a re-simulation needs no more)."""
+    `last_trial` stops after that recorded trial (a re-simulation needs no more); `spec`
+    and `driver`, the study's network and driver factory if already resolved."""
     import torch
 
     torch.set_num_threads(1)  # bit-identical training needs one thread per process
@@ -106,7 +108,7 @@ def run_participant(config: StudyConfig, participant: int, sink: Sink,
         spec = spec or study_network(config)
         agent = LearnerPair(agent_config(config, spec),
                             seed=seeds.int_seed(config.seed, participant, "agent-init"))
-        env = make_env(config, participant, spec)
+        env = make_env(config, participant, spec, driver=driver)
         for plan in participant_schedule(config, participant):
             if last_trial is not None and not plan.warmup and plan.trial > last_trial:
                 break

@@ -22,10 +22,10 @@ from moodcross.config import RunSettings, StudyConfig
 from moodcross.errors import MoodcrossError
 from moodcross.progress import Progress
 from moodcross.records import ParticipantFiles
+from moodcross.run_input import CheckedStudy
 from moodcross.schema import DecisionRecord, TrialRecord
 from moodcross.session import ParticipantFailed, run_participant
 from moodcross.stopping import StopSignals, blocked_signals, init_worker, kill_now, terminate
-from sumo_net.spec import NetworkSpec
 
 _messages = None  # set in each worker process by _init
 _DISK_FULL = (errno.ENOSPC, errno.EDQUOT, errno.EROFS)
@@ -50,14 +50,14 @@ def _send(kind: str, participant: int) -> None:
 
 
 def participant_job(config: StudyConfig, participant: int, run_dir: str,
-                    spec: NetworkSpec | None = None) -> Failure | None:
-    """Run one participant into `run_dir`'s part files (process backend); `spec` is the
-    study's network as the parent loaded it (None loads it here)."""
+                    checked: CheckedStudy | None = None) -> Failure | None:
+    """Run one participant into `run_dir`'s part files (process backend); `checked` is the
+    study's network and driver as the parent resolved them (None resolves them here)."""
     run = Path(run_dir)
     _send("start", participant)
     try:
         with ParticipantFiles(run, participant).writer() as writer:
-            agent = run_participant(config, participant, writer, spec=spec,
+            agent = run_participant(config, participant, writer, **_resolved(checked),
                                     tick=lambda: _send("trial", participant))
             writer.finish(agent.save)
     except SystemExit as exc:  # a plugin calling sys.exit() must not end the worker's pool
@@ -78,9 +78,13 @@ def participant_job(config: StudyConfig, participant: int, run_dir: str,
     return None
 
 
+def _resolved(checked: CheckedStudy | None) -> dict[str, object]:
+    return {} if checked is None else {"spec": checked.spec, "driver": checked.driver}
+
+
 def run_processes(config: StudyConfig, pending: Sequence[int], run_dir: Path, workers: int,
                   progress: Progress, stop: StopSignals,
-                  spec: NetworkSpec | None = None) -> list[Failure]:
+                  checked: CheckedStudy | None = None) -> list[Failure]:
     # fork starts workers in milliseconds and this process holds no simulation or threads
     # yet; elsewhere spawn is the safe default.
     ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
@@ -104,8 +108,8 @@ def run_processes(config: StudyConfig, pending: Sequence[int], run_dir: Path, wo
     # that moment waits for their initializer (which ignores it) instead of killing a new
     # worker with a traceback; here it is delivered as soon as the mask is restored
     with blocked_signals():
-        futures: dict[Future, int] = {pool.submit(participant_job, config, p, str(run_dir), spec): p
-                                      for p in pending}
+        futures: dict[Future, int] = {
+            pool.submit(participant_job, config, p, str(run_dir), checked): p for p in pending}
     remaining = set(futures)
     try:
         while remaining and stop.signum is None:
@@ -138,7 +142,7 @@ Recorded = list[tuple[TrialRecord, Sequence[DecisionRecord]]]
 
 
 def participant_rows(config: StudyConfig, participant: int,
-                     spec: NetworkSpec | None = None) -> tuple[Recorded, bytes]:
+                     checked: CheckedStudy | None = None) -> tuple[Recorded, bytes]:
     """Run one participant and return its records and checkpoint (Ray backend: the task may
     run on another machine, so it returns everything instead of writing files)."""
     records: Recorded = []
@@ -147,7 +151,7 @@ def participant_rows(config: StudyConfig, participant: int,
         def write_trial(self, trial: TrialRecord, decisions: Sequence[DecisionRecord]) -> None:
             records.append((trial, decisions))
 
-    agent = run_participant(config, participant, Collect(), spec=spec)
+    agent = run_participant(config, participant, Collect(), **_resolved(checked))
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "agent.pt"
         agent.save(path)
@@ -246,12 +250,12 @@ def _stderr_held_back() -> Iterator[None]:
 
 def run_ray(config: StudyConfig, pending: Sequence[int], run_dir: Path, settings: RunSettings,
             progress: Progress, stop: StopSignals,
-            spec: NetworkSpec | None = None) -> list[Failure]:
+            checked: CheckedStudy | None = None) -> list[Failure]:
     import ray
 
     started_here = start_ray(settings)
     task = ray.remote(num_cpus=1, max_retries=0)(participant_rows)
-    refs = {task.remote(config, p, spec): p for p in pending}
+    refs = {task.remote(config, p, checked): p for p in pending}
     failures: list[Failure] = []
     remaining = list(refs)
     try:

@@ -96,9 +96,19 @@ def test_each_mistake_is_a_user_error_naming_it(tmp_path: Path, monkeypatch, arg
 def test_the_checked_network_is_the_one_asked_for(tmp_path: Path) -> None:
     (tmp_path / "spec.toml").write_text(SPEC)
     config, settings = settings_from_cli(flags("--net", str(tmp_path / "spec.toml")))
-    spec = check_study(config, settings)
+    spec = check_study(config, settings).spec
     assert spec.av.route == ("W2C", "C2E") and spec.human.route == ("S2C", "C2N")
-    assert check_study(*settings_from_cli(flags("--net", "crossing-v1"))).name == "crossing-v1"
+    assert check_study(*settings_from_cli(flags("--net", "crossing-v1"))).spec.name \
+        == "crossing-v1"
+
+
+def test_the_driver_is_resolved_once_into_the_factory_its_name_names() -> None:
+    from drivers.mood import make_mood_driver
+    from drivers.registry import load_driver
+
+    checked = check_study(*settings_from_cli(flags("--driver", "mood-blind")))
+    assert checked.driver is load_driver("mood-blind")
+    assert check_study(*settings_from_cli(flags())).driver is make_mood_driver
 
 
 # Each case in a process of its own would pay an interpreter's start-up; one process runs
