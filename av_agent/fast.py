@@ -15,7 +15,8 @@ import numpy as np
 import torch
 
 from av_agent.config import N_ACTIONS, OBS_SIZE
-from av_agent.network import MUSIC, N_MODELS, Params, forward, views
+from av_agent.network import N_MODELS, Params, forward, views
+from av_agent.observation import MUSIC
 
 BETAS = (0.9, 0.999)  # torch.optim.Adam defaults, kept
 EPS = 1e-8

@@ -23,7 +23,6 @@ from torch import nn
 from av_agent.config import MODELS, N_ACTIONS, OBS_SIZE, UNAWARE_INPUTS, AgentError
 
 N_MODELS = len(MODELS)
-MUSIC = OBS_SIZE - 1  # index of the music flag, and of the unaware model's dead input row
 
 
 class Params(NamedTuple):
