@@ -84,7 +84,7 @@ def _resolved(checked: CheckedStudy | None) -> dict[str, object]:
 
 def run_processes(config: StudyConfig, pending: Sequence[int], run_dir: Path, workers: int,
                   progress: Progress, stop: StopSignals,
-                  checked: CheckedStudy | None = None) -> list[Failure]:
+                  checked: CheckedStudy) -> list[Failure]:
     # fork starts workers in milliseconds and this process holds no simulation or threads
     # yet; elsewhere spawn is the safe default.
     ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
@@ -250,10 +250,9 @@ def _stderr_held_back() -> Iterator[None]:
 
 def run_ray(config: StudyConfig, pending: Sequence[int], run_dir: Path, settings: RunSettings,
             progress: Progress, stop: StopSignals,
-            checked: CheckedStudy | None = None) -> list[Failure]:
-    import ray
+            checked: CheckedStudy) -> list[Failure]:
+    import ray  # joined by the runner before the run directory was touched
 
-    started_here = start_ray(settings)
     task = ray.remote(num_cpus=1, max_retries=0)(participant_rows)
     refs = {task.remote(config, p, checked): p for p in pending}
     failures: list[Failure] = []
@@ -281,6 +280,4 @@ def run_ray(config: StudyConfig, pending: Sequence[int], run_dir: Path, settings
         if remaining:
             for ref in remaining:  # the tasks still queued or running
                 ray.cancel(ref, force=True)
-        if started_here:
-            ray.shutdown()
     return failures
