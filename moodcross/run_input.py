@@ -160,11 +160,8 @@ def check_study(config: StudyConfig, settings: RunSettings) -> CheckedStudy:
     the study is too large. The network's warnings and a large study's duration go to
     stderr."""
     from drivers.registry import load_driver
-    from sumo_net.spec import load_network  # on use: sumo_net loads gymnasium and numpy
 
-    net = config.network  # as moodcross.session.study_network loads it
-    spec = load_network(net.spec, av_route=net.av_route or None,
-                        human_route=net.human_route or None, junction=net.junction or None)
+    spec = study_network(config)
     for warning in spec.warnings:
         print(f"moodcross: warning: {spec.name}: {warning}", file=sys.stderr)
     factory = load_driver(config.driver.name)
@@ -173,14 +170,22 @@ def check_study(config: StudyConfig, settings: RunSettings) -> CheckedStudy:
     return CheckedStudy(spec, factory)
 
 
-def validate_driver(config: StudyConfig, step_length: float,
-                    factory: DriverFactory | None = None) -> None:
+def study_network(config: StudyConfig) -> NetworkSpec:
+    """The study's network spec, as its [network] settings name it."""
+    from sumo_net.spec import load_network  # on use: sumo_net loads gymnasium and numpy
+
+    net = config.network
+    return load_network(net.spec, av_route=net.av_route or None,
+                        human_route=net.human_route or None, junction=net.junction or None)
+
+
+def validate_driver(config: StudyConfig, step_length: float, factory: DriverFactory) -> None:
     """Make the driver once (its name and parameters checked) and let it check the step."""
     import numpy as np
 
     from drivers.registry import make_driver
 
-    driver = make_driver(factory or config.driver.name, dict(config.driver.params),
+    driver = make_driver(factory, dict(config.driver.params),
                          np.random.default_rng(0))
     check_step = getattr(driver, "check_step", None)  # e.g. a replay recorded at another step
     if callable(check_step):

@@ -31,8 +31,7 @@ from moodcross.config import RunSettings, StudyConfig, looks_like_path
 from moodcross.errors import MoodcrossError
 from moodcross.progress import Progress
 from moodcross.records import ParticipantFiles, merge_parts
-from moodcross.run_input import CheckedStudy, check_study
-from moodcross.session import study_network
+from moodcross.run_input import CheckedStudy, check_study, study_network
 from moodcross.stopping import RunInterrupted, StopSignals
 from moodcross.workers import run_processes, run_ray, start_ray
 from sumo_net.spec import NetworkSpec

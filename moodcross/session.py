@@ -17,9 +17,10 @@ from moodcross import seeds
 from moodcross.config import StudyConfig
 from moodcross.errors import MoodcrossError
 from moodcross.protocol import TrialPlan, participant_schedule
+from moodcross.run_input import study_network
 from moodcross.schema import DecisionRecord, TrialRecord
 from sumo_net.env import ACTIONS, OBSERVATION, CrossingEnv, observation_scale
-from sumo_net.spec import NetworkSpec, load_network
+from sumo_net.spec import NetworkSpec
 
 
 class Sink(Protocol):
@@ -27,12 +28,6 @@ class Sink(Protocol):
 
     def write_trial(self, trial: TrialRecord,
                     decisions: Sequence[DecisionRecord]) -> bool | None: ...
-
-
-def study_network(config: StudyConfig) -> NetworkSpec:
-    net = config.network
-    return load_network(net.spec, av_route=net.av_route or None,
-                        human_route=net.human_route or None, junction=net.junction or None)
 
 
 def agent_config(config: StudyConfig, spec: NetworkSpec) -> AgentConfig:
