@@ -35,6 +35,7 @@ from sumo_net.task import (
     action_index,
     check_reward_mode,
     mood_option,
+    music_flag,
     observation,
     observation_scale,
     observation_space,
@@ -244,6 +245,7 @@ class CrossingEnv(gym.Env):
         if self._remote:
             self._np_random = self._trial.rng
         self.mood = Mood(mood)
+        self._happy = music_flag(mood)
         self._snap, self._point = snap, "start"
         self._reward = EpisodeReward(self.reward_mode, ("av",))
         self._last_action: tuple[str, str] | None = None
@@ -352,7 +354,7 @@ class CrossingEnv(gym.Env):
         self._window.show(self._draw(snap), self.metadata["render_fps"])
 
     def _observe(self, s: Snapshot) -> np.ndarray:
-        return observation(s, self.mood.value, self._box)
+        return observation(s, self._happy, self._box)
 
     def __reduce__(self) -> tuple[Any, ...]:
         # A copy never shares this env's simulation (libsumo's one per process, or a worker

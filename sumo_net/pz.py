@@ -44,6 +44,7 @@ from sumo_net.task import (
     check_reward_mode,
     human_commands,
     mood_option,
+    music_flag,
     observation,
     observation_space,
 )
@@ -116,6 +117,7 @@ class CrossingParallelEnv(ParallelEnv):
         if self._remote:
             self._rng = self._trial.rng
         self._mood = mood
+        self._happy = music_flag(mood)
         self._snap, self._point, self._decision = snap, "start", True
         self._reward = EpisodeReward(self.reward_mode, AGENTS)
         self._last_action: tuple[str, str] | None = None
@@ -192,7 +194,7 @@ class CrossingParallelEnv(ParallelEnv):
     # -- internals ---------------------------------------------------------------------------
 
     def _observe(self, snap: Snapshot) -> np.ndarray:
-        return observation(snap, self._mood, self._box)
+        return observation(snap, self._happy, self._box)
 
     def _infos(self, snap: Snapshot) -> dict[str, dict[str, Any]]:
         av = {"decision": self._decision, "point": self._point if self._decision else None,

@@ -26,8 +26,8 @@ from sumo_net.world import Snapshot
 
 __all__ = ["ACTIONS", "BRAKE", "CRASH_PENALTY", "FAST", "HUMAN_ACTIONS", "OBSERVATION",
            "RESET_OPTIONS", "REWARD_MODES", "SLOW", "EpisodeReward", "action_index",
-           "car_reward", "check_reward_mode", "human_commands", "mood_option", "observation",
-           "observation_scale", "observation_space", "target_speeds"]
+           "car_reward", "check_reward_mode", "human_commands", "mood_option", "music_flag",
+           "observation", "observation_scale", "observation_space", "target_speeds"]
 
 # -- observation -------------------------------------------------------------------------------
 
@@ -44,9 +44,15 @@ def observation_space(spec: NetworkSpec, music_aware: bool) -> gym.spaces.Box:
     return gym.spaces.Box(low, high, dtype=np.float32)
 
 
-def observation(s: Snapshot, mood: str, box: gym.spaces.Box) -> np.ndarray:
-    """The observation vector (fields: `av_agent.observation`), 8 or 9 values as `box`."""
-    values = (*_SNAPSHOT_FIELDS(s), 1.0 if mood == Mood.HAPPY.value else 0.0)
+def music_flag(mood: str) -> float:
+    """The observation's `happy` value for a trial's mood (set once per reset)."""
+    return 1.0 if mood == Mood.HAPPY.value else 0.0
+
+
+def observation(s: Snapshot, happy: float, box: gym.spaces.Box) -> np.ndarray:
+    """The observation vector (fields: `av_agent.observation`), 8 or 9 values as `box`;
+    `happy` is `music_flag` of the trial's mood."""
+    values = (*_SNAPSHOT_FIELDS(s), happy)
     obs = np.asarray(values[:box.shape[0]], dtype=np.float32)
     return np.clip(obs, box.low, box.high)
 
