@@ -22,11 +22,13 @@ from typing import Any, ClassVar, Literal
 
 import numpy as np
 
-from av_agent.config import MODELS as LEARNED_MODELS  # the agent's two models, no torch
 from moodcross.errors import MoodcrossError
 
 MOODS = ("happy", "sad")
 PHASES = ("explore", "unaware", "aware")
+# the agent's two models (av_agent.config.MODELS): spelled here because the analysis reads
+# this module and imports nothing of the agent
+LEARNED_MODELS = ("unaware", "aware")
 MODELS = ("random", *LEARNED_MODELS)  # what chose a recorded action
 # in the report's order (the paper's figures: SLOW first); the agent's output order, which
 # the q_* columns name, is sumo_net.env.ACTIONS
