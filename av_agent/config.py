@@ -18,6 +18,8 @@ from av_agent.observation import OBS_SIZE, UNAWARE_INPUTS  # noqa: F401
 N_ACTIONS = 3
 MODELS = ("unaware", "aware")
 TARGETS = ("q", "mc", "td")
+KERNELS = ("compiled", "torch")
+COMPILED_MAX_HIDDEN = 128  # av_agent/_kernel.c holds a hidden layer in at most 16 registers
 
 # The default crossing (sumo_net/networks/crossing): 160 m routes, 16 m/s top speed, 59 s
 # maximum trial (derived from its routes). A swapped network passes its own values.
@@ -61,6 +63,11 @@ class AgentConfig:
         weight on the music input, so the models differ only through what the music teaches
         (with a mood-blind driver they then cannot differ systematically). False draws the
         two initialisations independently.
+    kernel: what computes the training steps and the Q-values. "compiled" (the default):
+        av_agent/_kernel.c, ~2.5x faster and the same floats on every x86-64 machine with
+        AVX2 (av_agent/compiled.py); needs ``hidden`` a multiple of 8 up to 128. "torch":
+        batched torch ops (av_agent/fast.py), the path of moodcross before the kernel, whose
+        rounding follows MKL's choice of kernel for the CPU. Same maths, different rounding.
     """
 
     gamma: float = 0.9
@@ -72,6 +79,7 @@ class AgentConfig:
     target_sync: int = 100
     obs_scale: tuple[float, ...] = DEFAULT_OBS_SCALE
     shared_init: bool = True
+    kernel: str = "compiled"
 
     def __post_init__(self) -> None:
         # Accept any sequence for obs_scale but store a tuple so the config stays hashable.
@@ -96,6 +104,11 @@ class AgentConfig:
                 raise AgentError(f"'obs_scale[{i}]' must be finite and > 0 (got {s})")
         if not isinstance(self.shared_init, bool):
             raise AgentError(f"'shared_init' must be a bool (got {self.shared_init!r})")
+        if self.kernel not in KERNELS:
+            raise AgentError(f"unknown kernel {self.kernel!r}; available: {', '.join(KERNELS)}")
+        if self.kernel == "compiled" and (self.hidden % 8 or self.hidden > COMPILED_MAX_HIDDEN):
+            raise AgentError(f"kernel 'compiled' needs 'hidden' a multiple of 8 up to "
+                             f"{COMPILED_MAX_HIDDEN} (got {self.hidden}); or kernel = \"torch\"")
 
     def to_dict(self) -> dict[str, Any]:
         return {**asdict(self), "obs_scale": list(self.obs_scale)}
@@ -106,7 +119,8 @@ class AgentConfig:
         if unknown:
             raise AgentError(f"unknown agent setting(s) {', '.join(map(repr, unknown))}; "
                              f"available: {', '.join(cls.__dataclass_fields__)}")
-        return cls(**raw)
+        # written before the kernel existed: trained by the torch path
+        return cls(**{"kernel": "torch", **raw})
 
 
 def _check_real(name: str, value: object) -> None:

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from av_agent import checkpoint
+from av_agent import checkpoint, compiled
 from av_agent.config import MODELS, N_ACTIONS, OBS_SIZE, AgentConfig, AgentError
 from av_agent.fast import StackedTrainer
 from av_agent.memory import Batch, TrialMemory
@@ -44,6 +44,8 @@ class LearnerPair:
             raise AgentError(f"'config' must be an AgentConfig (got {type(config).__name__})")
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
             raise AgentError(f"'seed' must be an integer >= 0 (got {seed!r})")
+        if config.kernel == "compiled":
+            compiled.kernel()  # fails here, naming why, not at the first trial
         self.config = config
         self.seed = int(seed)
         init_seq, replay_seq, action_seq = np.random.SeedSequence(self.seed).spawn(3)
@@ -54,6 +56,10 @@ class LearnerPair:
         self.trainer = StackedTrainer(init_flat(config.hidden, gen, config.shared_init),
                                       config.hidden, config.learning_rate)
         self.params: Params = self.trainer.p
+        if config.kernel == "compiled" and self.trainer.flat.dtype != torch.float32:
+            raise AgentError(f"kernel 'compiled' computes in float32 (torch's default dtype is "
+                             f"{self.trainer.flat.dtype}); or kernel = \"torch\"")
+        self._flat_np = self.trainer.flat.numpy()  # the same memory, for the compiled kernel
         self.target_flat = self.trainer.flat.clone()  # used by targets "q" and "td"
         self.target_params: Params = views(self.target_flat, config.hidden)
         self._scale = torch.tensor(config.obs_scale, dtype=torch.float32)
@@ -74,8 +80,12 @@ class LearnerPair:
             raise AgentError(f"'obs' must have shape ({OBS_SIZE},) or (B, {OBS_SIZE}) "
                              f"(got {tuple(x.shape)})")
         k = model_index(model)
+        normalised = (x / self._scale).reshape(-1, OBS_SIZE)
+        if self.config.kernel == "compiled":
+            q = compiled.q_values(self._flat_np, self.config.hidden, k, normalised.numpy())
+            return q.reshape(*x.shape[:-1], N_ACTIONS)
         with torch.no_grad():
-            q = forward(self.params, k, (x / self._scale).reshape(-1, OBS_SIZE))
+            q = forward(self.params, k, normalised)
         return q.reshape(*x.shape[:-1], N_ACTIONS).numpy().copy()
 
     def greedy(self, obs: np.ndarray, model: str) -> tuple[int, np.ndarray]:
@@ -98,6 +108,18 @@ class LearnerPair:
     def fit(self, batch: Batch) -> None:
         """``iterations`` gradient steps of both models on ``batch``."""
         cfg, trainer = self.config, self.trainer
+        if cfg.kernel == "compiled":
+            loss = compiled.fit(
+                self._flat_np, trainer.exp_avg.numpy(), trainer.exp_avg_sq.numpy(),
+                self.target_flat.numpy(), batch.obs, batch.next_obs, batch.actions,
+                transition_rewards(batch, cfg.target) if cfg.target != "mc" else batch.mc_targets,
+                batch.dones, hidden=cfg.hidden, iterations=cfg.iterations, steps=trainer.steps,
+                target_sync=cfg.target_sync, mode=cfg.target, gamma=cfg.gamma,
+                learning_rate=cfg.learning_rate)
+            trainer.steps += cfg.iterations
+            self.last_loss = torch.tensor(loss, dtype=torch.float32)
+            self.last_batch = batch
+            return
         trainer.load(batch.obs, batch.actions)
         if cfg.target == "mc":
             trainer.set_targets(torch.from_numpy(batch.mc_targets))

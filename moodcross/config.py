@@ -22,7 +22,7 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, ClassVar, NoReturn
 
-from av_agent.config import TARGETS, AgentConfig
+from av_agent.config import COMPILED_MAX_HIDDEN, KERNELS, TARGETS, AgentConfig
 from moodcross.errors import ConfigError
 from sumo_net.timing import BRAKE_WAIT_FROM
 
@@ -156,6 +156,9 @@ class AgentSettings:
     target: str = AgentConfig.target
     target_sync: int = AgentConfig.target_sync  # iterations between target syncs; "q", "td"
     shared_init: bool = AgentConfig.shared_init  # both models' initial weights from one seed
+    #: "compiled" (av_agent/_kernel.c: faster, the same floats on any AVX2 machine) or
+    #: "torch" (moodcross's path before the kernel); same maths, different rounding
+    kernel: str = AgentConfig.kernel
 
     def __post_init__(self) -> None:
         _check(self, "agent.gamma", float, 0.0, 1.0)
@@ -166,6 +169,11 @@ class AgentSettings:
         _check(self, "agent.target", str, choices=TARGETS)
         _check(self, "agent.target_sync", int, 1, 1_000_000)
         _check(self, "agent.shared_init", bool)
+        _check(self, "agent.kernel", str, choices=KERNELS)
+        if self.kernel == "compiled" and (self.hidden % 8 or self.hidden > COMPILED_MAX_HIDDEN):
+            raise ConfigError(f"agent.hidden = {self.hidden}: kernel \"compiled\" needs a "
+                              f"multiple of 8 up to {COMPILED_MAX_HIDDEN}; or set "
+                              "agent.kernel = \"torch\"")
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -35,7 +35,8 @@ def agent_config(config: StudyConfig, spec: NetworkSpec) -> AgentConfig:
     return AgentConfig(gamma=a.gamma, hidden=a.hidden, learning_rate=a.learning_rate,
                        replay_trials=a.replay_trials, iterations=max(a.iterations, 1),
                        target=a.target, target_sync=a.target_sync,
-                       obs_scale=observation_scale(spec), shared_init=a.shared_init)
+                       obs_scale=observation_scale(spec), shared_init=a.shared_init,
+                       kernel=a.kernel)
 
 
 def make_env(config: StudyConfig, participant: int, spec: NetworkSpec,

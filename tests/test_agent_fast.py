@@ -99,10 +99,12 @@ def test_flushing_tiny_adam_moments_changes_no_weight() -> None:
     assert torch.equal(flushed, kept)
 
 
+@pytest.mark.parametrize("kernel", ["compiled", "torch"])
 @pytest.mark.parametrize("target", ["q", "td", "mc"])
-def test_fit_equals_the_plain_learner_after_50_steps(target: str) -> None:
+def test_fit_equals_the_plain_learner_after_50_steps(target: str, kernel: str) -> None:
     # Target-network copies every 20 steps, so the 50 steps span three of them.
-    config = AgentConfig(target=target, iterations=25, target_sync=20, gamma=0.9)
+    config = AgentConfig(target=target, iterations=25, target_sync=20, gamma=0.9,
+                         kernel=kernel)
     pair = LearnerPair(config, 9)
     rng = np.random.default_rng(9)
     for _ in range(30):

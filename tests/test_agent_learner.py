@@ -82,8 +82,14 @@ def float64():
     torch.set_default_dtype(before)
 
 
+def test_the_compiled_kernel_refuses_another_default_dtype(float64) -> None:
+    with pytest.raises(AgentError, match="kernel 'compiled' computes in float32"):
+        LearnerPair(AgentConfig(), 0)
+
+
 def test_td_training_follows_the_plain_loop_with_a_synced_target_network(float64) -> None:
-    cfg = AgentConfig(target="td", iterations=70, target_sync=30, gamma=0.8)
+    # the torch path: it follows torch's default dtype; the compiled kernel is float32 only
+    cfg = AgentConfig(target="td", iterations=70, target_sync=30, gamma=0.8, kernel="torch")
     pair = LearnerPair(cfg, 4)
     assert pair.trainer.flat.dtype == torch.float64
     rng = np.random.default_rng(4)
