@@ -2,8 +2,8 @@
  *
  * Why: at 60-120 rows x 32 units a step of both models is ~1.5 MFLOP, and torch spends most
  * of its ~110 us in op dispatch and in MKL's set-up of tiny matrices (av_agent/fast.py). Here
- * the whole ``iterations``-step call runs without Python or dispatch, one row at a time, every
- * hidden layer held as H/8 AVX2 registers.
+ * the whole ``iterations``-step call runs without Python or dispatch (~30 us a step), a row's
+ * hidden layer held as H/8 AVX2 registers, the w2 and w1 gradients updated once per row pair.
  *
  * Same result on every machine: every multiply-add is an explicit _mm256_fmadd_ps or a plain
  * C expression compiled with -ffp-contract=off (no implicit FMA), nothing is reassociated
@@ -112,71 +112,92 @@ static void forward_rows(float *flat, int h, int k, const float *x, Py_ssize_t n
     }
 }
 
+/* One row's forward pass and the gradient parts that stay per row (b3, w3, b2, w1's bias
+ * row); leaves h1, dh2 and dh1 for the row-pair updates of w2 and w1. */
+static inline __attribute__((always_inline)) float row_pass(
+        const Layers *l, const Layers *g, const float *w3t, float *gw3t, const float *w2t,
+        const float *xr, int a, float yr, float scale, int n_in, int nv, float *h1, float *h2,
+        float *dh2, float *dh1) {
+    const int h = 8 * nv;
+    const __m256 zero = _mm256_setzero_ps();
+    hidden_layers(l, xr, n_in, nv, h1, h2);
+    const float err = q_of(l, w3t, h2, a, nv) - yr;
+    const float d = scale * err;
+    const __m256 vd = _mm256_set1_ps(d);
+    g->b3[a] += d;
+    for (int v = 0; v < nv; v++) {
+        const __m256 h2v = _mm256_loadu_ps(h2 + 8 * v);
+        float *gw = gw3t + a * h + 8 * v;
+        _mm256_storeu_ps(gw, _mm256_fmadd_ps(vd, h2v, _mm256_loadu_ps(gw)));
+        const __m256 mask = _mm256_cmp_ps(h2v, zero, _CMP_GT_OQ);
+        const __m256 dh = _mm256_and_ps(_mm256_mul_ps(vd, _mm256_loadu_ps(w3t + a * h + 8 * v)),
+                                        mask);
+        _mm256_storeu_ps(dh2 + 8 * v, dh);
+        _mm256_storeu_ps(g->b2 + 8 * v, _mm256_add_ps(_mm256_loadu_ps(g->b2 + 8 * v), dh));
+    }
+    __m256 acc[MAX_NV], odd[MAX_NV];  /* dh1 = (dh2 W2^T) masked by h1 > 0; two chains */
+    for (int v = 0; v < nv; v++) acc[v] = odd[v] = zero;
+    for (int j = 0; j < h; j += 2) {
+        const __m256 p = _mm256_set1_ps(dh2[j]), q = _mm256_set1_ps(dh2[j + 1]);
+        for (int v = 0; v < nv; v++) {
+            acc[v] = _mm256_fmadd_ps(p, _mm256_loadu_ps(w2t + j * h + 8 * v), acc[v]);
+            odd[v] = _mm256_fmadd_ps(q, _mm256_loadu_ps(w2t + (j + 1) * h + 8 * v), odd[v]);
+        }
+    }
+    for (int v = 0; v < nv; v++) {
+        const __m256 mask = _mm256_cmp_ps(_mm256_loadu_ps(h1 + 8 * v), zero, _CMP_GT_OQ);
+        const __m256 dh = _mm256_and_ps(_mm256_add_ps(acc[v], odd[v]), mask);
+        _mm256_storeu_ps(dh1 + 8 * v, dh);
+        float *bias = g->w1 + OBS * h + 8 * v;
+        _mm256_storeu_ps(bias, _mm256_add_ps(_mm256_loadu_ps(bias), dh));
+    }
+    return err * err;
+}
+
+/* rows[i] += a0[i] * d0 (+ a1[i] * d1): an outer-product update for one row or a pair, each
+ * element taking row r's term before row r + 1's, as one row at a time would. */
+static inline __attribute__((always_inline)) void outer_update(
+        float *rows, int n_rows, const float *a0, const float *d0, const float *a1,
+        const float *d1, int pair, int nv, int skip_zero) {
+    const int h = 8 * nv;
+    for (int i = 0; i < n_rows; i++) {
+        const int use0 = !skip_zero || a0[i] != 0.0f, use1 = pair && (!skip_zero || a1[i] != 0.0f);
+        if (!use0 && !use1) continue;
+        const __m256 s0 = _mm256_set1_ps(a0[i]), s1 = _mm256_set1_ps(pair ? a1[i] : 0.0f);
+        float *row = rows + i * h;
+        for (int v = 0; v < nv; v++) {
+            __m256 t = _mm256_loadu_ps(row + 8 * v);
+            if (use0) t = _mm256_fmadd_ps(s0, _mm256_loadu_ps(d0 + 8 * v), t);
+            if (use1) t = _mm256_fmadd_ps(s1, _mm256_loadu_ps(d1 + 8 * v), t);
+            _mm256_storeu_ps(row + 8 * v, t);
+        }
+    }
+}
+
 /* Gradient of model k's mean squared error at the taken actions, into grad (same layout as
- * flat, zeroed by the caller); returns the sum of squared errors. */
+ * flat, zeroed by the caller); returns the sum of squared errors. Rows go in pairs so that
+ * the w2 and w1 gradients are loaded and stored once per pair. */
 static inline __attribute__((always_inline)) float model_gradient(
         float *flat, float *grad, int k, const float *x, const int64_t *actions,
         const float *y, Py_ssize_t n, int nv, float *scratch) {
     const int h = 8 * nv, n_in = k == 0 ? OBS - 1 : OBS;
     Layers l = layers(flat, h, k), g = layers(grad, h, k);
-    float *h1 = scratch, *h2 = h1 + h, *w3t = h2 + h, *gw3t = w3t + N_ACT * h;
-    float *w2t = gw3t + N_ACT * h, *dh2 = w2t + h * h;
+    float *h1 = scratch, *h2 = h1 + 2 * h, *w3t = h2 + h, *gw3t = w3t + N_ACT * h;
+    float *w2t = gw3t + N_ACT * h, *dh2 = w2t + h * h, *dh1 = dh2 + 2 * h;
     const float scale = 2.0f / (float)n;  /* d(mean of squares)/dq */
-    const __m256 zero = _mm256_setzero_ps();
     float sse = 0.0f;
     transpose_w3(&l, h, w3t);
     for (int i = 0; i < h; i++)
         for (int j = 0; j < h; j++) w2t[j * h + i] = l.w2[i * h + j];
     memset(gw3t, 0, sizeof(float) * N_ACT * h);
-    for (Py_ssize_t r = 0; r < n; r++) {
-        const float *xr = x + r * OBS;
-        const int a = (int)actions[r];
-        hidden_layers(&l, xr, n_in, nv, h1, h2);
-        const float err = q_of(&l, w3t, h2, a, nv) - y[r];
-        sse += err * err;
-        const float d = scale * err;
-        const __m256 vd = _mm256_set1_ps(d);
-        g.b3[a] += d;
-        __m256 dh[MAX_NV];
-        for (int v = 0; v < nv; v++) {
-            const __m256 h2v = _mm256_loadu_ps(h2 + 8 * v);
-            float *gw = gw3t + a * h + 8 * v;
-            _mm256_storeu_ps(gw, _mm256_fmadd_ps(vd, h2v, _mm256_loadu_ps(gw)));
-            const __m256 mask = _mm256_cmp_ps(h2v, zero, _CMP_GT_OQ);
-            dh[v] = _mm256_and_ps(_mm256_mul_ps(vd, _mm256_loadu_ps(w3t + a * h + 8 * v)), mask);
-            _mm256_storeu_ps(dh2 + 8 * v, dh[v]);
-            _mm256_storeu_ps(g.b2 + 8 * v, _mm256_add_ps(_mm256_loadu_ps(g.b2 + 8 * v), dh[v]));
-        }
-        for (int i = 0; i < h; i++) {  /* gw2 += h1^T dh2 */
-            const __m256 hi = _mm256_set1_ps(h1[i]);
-            float *row = g.w2 + i * h;
-            for (int v = 0; v < nv; v++)
-                _mm256_storeu_ps(row + 8 * v,
-                                 _mm256_fmadd_ps(hi, dh[v], _mm256_loadu_ps(row + 8 * v)));
-        }
-        __m256 acc[MAX_NV], odd[MAX_NV];  /* dh1 = (dh2 W2^T) masked by h1 > 0; two chains */
-        for (int v = 0; v < nv; v++) acc[v] = odd[v] = zero;
-        for (int j = 0; j < h; j += 2) {
-            const __m256 a = _mm256_set1_ps(dh2[j]), b = _mm256_set1_ps(dh2[j + 1]);
-            for (int v = 0; v < nv; v++) {
-                acc[v] = _mm256_fmadd_ps(a, _mm256_loadu_ps(w2t + j * h + 8 * v), acc[v]);
-                odd[v] = _mm256_fmadd_ps(b, _mm256_loadu_ps(w2t + (j + 1) * h + 8 * v), odd[v]);
-            }
-        }
-        for (int v = 0; v < nv; v++) {
-            const __m256 mask = _mm256_cmp_ps(_mm256_loadu_ps(h1 + 8 * v), zero, _CMP_GT_OQ);
-            acc[v] = _mm256_and_ps(_mm256_add_ps(acc[v], odd[v]), mask);
-            float *bias = g.w1 + OBS * h + 8 * v;
-            _mm256_storeu_ps(bias, _mm256_add_ps(_mm256_loadu_ps(bias), acc[v]));
-        }
-        for (int i = 0; i < n_in; i++) {  /* gw1 += x^T dh1 */
-            if (xr[i] == 0.0f) continue;
-            const __m256 xi = _mm256_set1_ps(xr[i]);
-            float *row = g.w1 + i * h;
-            for (int v = 0; v < nv; v++)
-                _mm256_storeu_ps(row + 8 * v,
-                                 _mm256_fmadd_ps(xi, acc[v], _mm256_loadu_ps(row + 8 * v)));
-        }
+    for (Py_ssize_t r = 0; r < n; r += 2) {
+        const int pair = r + 1 < n;
+        for (int s = 0; s <= pair; s++)
+            sse += row_pass(&l, &g, w3t, gw3t, w2t, x + (r + s) * OBS, (int)actions[r + s],
+                            y[r + s], scale, n_in, nv, h1 + s * h, h2, dh2 + s * h,
+                            dh1 + s * h);
+        outer_update(g.w2, h, h1, dh2, h1 + h, dh2 + h, pair, nv, 0);
+        outer_update(g.w1, n_in, x + r * OBS, dh1, x + (r + 1) * OBS, dh1 + h, pair, nv, 1);
     }
     for (int i = 0; i < h; i++)
         for (int a = 0; a < N_ACT; a++) g.w3[i * N_ACT + a] = gw3t[a * h + i];
@@ -282,7 +303,7 @@ static PyObject *fit(PyObject *self, PyObject *args) {
     grad = malloc(sizeof(float) * len);
     y = malloc(sizeof(float) * 2 * n);
     q = malloc(sizeof(float) * N_ACT * n);
-    scratch = malloc(sizeof(float) * (2 * h + 2 * N_ACT * h + h * h + h));
+    scratch = malloc(sizeof(float) * (3 * h + 2 * N_ACT * h + h * h + 4 * h));
     if (!grad || !y || !q || !scratch) {
         PyErr_NoMemory();
         goto done;

@@ -2,7 +2,7 @@
 
 Why: the torch step (av_agent/fast.py) spends most of its time in op dispatch and in MKL's
 set-up of tiny matrices; the compiled loop runs all ``iterations`` steps of both models in one
-call, about 2.5x faster on the default batch (scripts/bench_agent.py measures it).
+call, about 4x faster on the default batch (scripts/bench_agent.py measures it).
 
 Why its floats can be trusted across machines: the C code fixes every operation's order and
 uses no BLAS and no dispatch on the CPU's features (explicit AVX2 FMAs, no implicit

@@ -64,7 +64,7 @@ class AgentConfig:
         (with a mood-blind driver they then cannot differ systematically). False draws the
         two initialisations independently.
     kernel: what computes the training steps and the Q-values. "compiled" (the default):
-        av_agent/_kernel.c, ~2.5x faster and the same floats on every x86-64 machine with
+        av_agent/_kernel.c, ~4x faster and the same floats on every x86-64 machine with
         AVX2 (av_agent/compiled.py); needs ``hidden`` a multiple of 8 up to 128. "torch":
         batched torch ops (av_agent/fast.py), the path of moodcross before the kernel, whose
         rounding follows MKL's choice of kernel for the CPU. Same maths, different rounding.
