@@ -8,8 +8,15 @@
 A table lives in a doc between `<!-- table:NAME -->` and `<!-- /table:NAME -->`; everything
 between the markers is this script's output, so the docs' numbers cannot drift from the code.
 `RECIPE` says which runs feed which table and which columns it shows: change it there.
+A table is made of `moodcross run` runs (one per row) or of a sweep file's runs (`SWEEPS`:
+the dose-response, one row per dial value, and its figure docs/dose_response.png).
 A run directory that already holds a finished run (trials.csv and a manifest with status
 finished) is reused, never rerun; delete it to remake it.
+
+The commands, for the record: `moodcross run ARGS --out RUNS/NAME --no-report` per row (the
+arguments are in RECIPE), and for a sweep each combination's resolved config.toml as
+`moodcross run --config RUNS/dose/NAME.toml --out RUNS/dose/NAME`: byte for byte what
+`moodcross sweep moodcross/sweeps/dose_response.toml --out RUNS/dose` makes.
 """
 
 from __future__ import annotations
@@ -52,6 +59,16 @@ RECIPE: dict[str, dict[str, Any]] = {
             ("control, seed 0", "blind-seed0", ["--seed", "0", "--driver", "mood-blind"], {}),
             ("control, seed 1", "blind-seed1", ["--seed", "1", "--driver", "mood-blind"], {}),
             ("control, seed 2", "blind-seed2", ["--seed", "2", "--driver", "mood-blind"], {}),
+        ],
+    },
+    "readings": {  # docs/design.md: the three target readings on the calibrated default
+        "docs": ["docs/design.md"],
+        "columns": ["unaware_aware", "gain_participant_moods", "claims", "timed_out_exploit",
+                    "session", "brake_points_unaware", "brake_points_aware"],
+        "rows": [
+            ("**q** (default)", "mood-seed0", ["--seed", "0"], {}),
+            ("mc", "mood-mc-seed0", ["--seed", "0"], {"agent": {"target": "mc"}}),
+            ("td", "mood-td-seed0", ["--seed", "0"], {"agent": {"target": "td"}}),
         ],
     },
     "targets": {  # docs/design.md: the v1 record (moodcross 0.1's world, driver and lr)
@@ -103,6 +120,17 @@ def _music(s: dict[str, Any]) -> str:
                     for c in s["claims"] if c["by_music_participant"])
 
 
+def _gain_moods(s: dict[str, Any]) -> str:
+    moods = s["mood_tests"]
+    return (f"{_gain(s)} ({fn(moods['happy']['gain'], '+.2f')} / "
+            f"{fn(moods['sad']['gain'], '+.2f')})")
+
+
+def _brake_points(model: str) -> Callable[[dict[str, Any]], str]:
+    shares = lambda s: s["_docs"]["brake_by_point"][model]  # noqa: E731
+    return lambda s: " / ".join(_pct(shares(s).get(p)).rstrip("%") for p in POINTS) + "%"
+
+
 def _human(s: dict[str, Any]) -> str:
     t = s["human_effect"]["time"]
     return f"{fn(t['mean_difference'], '+.2f')} s (dz {fn(t['cohens_dz'], '+.2f')})"
@@ -151,6 +179,26 @@ COLUMNS: dict[str, tuple[str, Callable[[dict[str, Any]], str]]] = {
         lambda s, m: s["early_actions"]["start"]["pooled_shares"][m]["BRAKE"])),
     "crashes": ("crashes unaware / aware", _pair(
         lambda s, m: s["crashes"]["by_phase"][m]["rate"])),
+    "gain_participant_moods": ("per-participant gain [95% CI], paired t p (happy / sad)",
+                               _gain_moods),
+    "timed_out_exploit": ("timed out (exploitation)",
+                          lambda s: _pct(s["_docs"]["timed_out_exploit"])),
+    "session": ("session (min)", lambda s: fn(s["session"]["minutes_mean"], ".1f")),
+    "brake_points_unaware": ("BRAKE unaware (start / mid / intersection / after a BRAKE)",
+                             _brake_points("unaware")),
+    "brake_points_aware": ("BRAKE aware", _brake_points("aware")),
+}
+#: the decision points of the BRAKE columns, in order
+POINTS = ("start", "mid", "stopline", "after_brake")
+
+# -- sweeps: a table whose rows are a sweep file's dial values ---------------------------------
+SWEEPS: dict[str, dict[str, Any]] = {
+    "dose": {  # README.md: the headline, mean over the five seeds of each dial value
+        "docs": ["README.md"],
+        "sweep": "moodcross/sweeps/dose_response.toml",
+        "dir": "dose",
+        "figure": "docs/dose_response.png",
+    },
 }
 
 
@@ -211,8 +259,17 @@ def make_run(runs: Path, name: str, args: list[str], overrides: dict[str, Any],
 @functools.cache
 def _stats(run_dir: str, mtime_ns: int) -> dict[str, Any]:
     """A run's statistics, once per content of its trials.csv (a table in two docs, a check
-    after a write)."""
-    return build_stats(load_run(Path(run_dir)))
+    after a write), with the few figures report.md does not give under "_docs"."""
+    data = load_run(Path(run_dir))
+    stats = build_stats(data)
+    exploit = data.decisions[data.decisions.model.isin(["unaware", "aware"])]
+    brake = {model: {point: float((g.action == "BRAKE").mean())
+                     for point, g in exploit[exploit.model == model].groupby("point")}
+             for model in ("unaware", "aware")}
+    trials = data.trials[data.trials.phase != "explore"]
+    stats["_docs"] = {"brake_by_point": brake,
+                      "timed_out_exploit": float(trials.av_timed_out.mean())}
+    return stats
 
 
 def stats_of(run_dir: Path) -> dict[str, Any]:
@@ -231,6 +288,64 @@ def render(name: str, runs: Path, small: bool) -> str:
     return "\n".join(lines)
 
 
+def make_sweep_runs(runs: Path, recipe: dict[str, Any], small: bool) -> list[tuple[Any, Path]]:
+    """Every combination of the recipe's sweep file as a finished run under runs/<dir>:
+    (combination, run directory)."""
+    import dataclasses
+
+    from moodcross.config import to_toml
+    from moodcross.sweep import load_sweep
+
+    folder = runs / recipe["dir"]
+    made = []
+    combos = load_sweep(ROOT / recipe["sweep"])
+    for combo in combos:
+        config = combo.config
+        if small:  # one seed of each dial value
+            if config.seed != combos[0].config.seed:
+                continue
+            agent = dataclasses.replace(config.agent, iterations=SMALL["agent"]["iterations"])
+            config = dataclasses.replace(config, agent=agent, **{
+                k: v for k, v in SMALL.items() if k != "agent"})
+        run_dir = folder / combo.name
+        if not _finished(run_dir):
+            folder.mkdir(parents=True, exist_ok=True)
+            config_file = folder / f"{combo.name}.toml"
+            config_file.write_text(to_toml(config), encoding="utf-8")
+            subprocess.run([sys.executable, "-c", "import sys; from moodcross.cli import main; "
+                            "sys.exit(main())", "run", "--config", str(config_file), "--out",
+                            str(run_dir), "--quiet", "--no-report", "--force"],
+                           check=True, cwd=ROOT)
+        made.append((combo, run_dir))
+    return made
+
+
+def _dial(x: float) -> str:
+    label = f"{x:g}"
+    return {0.0: f"{label} (control)", 1.0: f"{label} (default)"}.get(x, label)
+
+
+def render_sweep(name: str, runs: Path, small: bool, figure_root: Path | None) -> str:
+    """Sweep table `name` as markdown (and its figure under `figure_root`, when given)."""
+    from moodcross.analysis.compare import compare_rows
+    from moodcross.analysis.dose import dose_figure, dose_table
+    from moodcross.analysis.style import DPI
+
+    recipe = SWEEPS[name]
+    _, rows = compare_rows([d for _, d in make_sweep_runs(runs, recipe, small)])
+    if figure_root is not None:
+        dose_figure(rows).savefig(figure_root / recipe["figure"], dpi=DPI)
+    header = ["music_effect", "human: sad - happy crossing time",
+              "human: sad - happy speed", "AV gain, happy", "AV gain, sad", "AV gain, both"]
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join(" --- " for _ in header) + "|"]
+    for r in dose_table(rows):
+        cells = [_dial(r["music_effect"]), f"{fn(r['human_time_effect_s'], '+.2f')} s",
+                 f"{fn(r['human_speed_effect_ms'], '+.2f')} m/s",
+                 *(f"{fn(r[k], '+.2f')} s" for k in ("gain_happy_s", "gain_sad_s", "gain_s"))]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def _pattern(name: str) -> re.Pattern[str]:
     return re.compile(rf"(<!-- table:{re.escape(name)} -->\n)(.*?)(\n<!-- /table:"
                       rf"{re.escape(name)} -->)", re.S)
@@ -241,10 +356,11 @@ def run(docs_root: Path, runs: Path, check: bool, small: bool,
     """Rewrite (or, with check, compare) every table (or those in `only`); the problems found,
     one line each."""
     problems = []
-    for name, recipe in RECIPE.items():
+    for name, recipe in {**RECIPE, **SWEEPS}.items():
         if only and name not in only:
             continue
-        table = render(name, runs, small)
+        table = render_sweep(name, runs, small, None if check else docs_root) \
+            if name in SWEEPS else render(name, runs, small)
         for doc in recipe["docs"]:
             path = docs_root / doc
             text = path.read_text(encoding="utf-8")
@@ -272,7 +388,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--docs", type=Path, default=ROOT,
                         help="folder holding README.md and docs/ (default: the checkout)")
     parser.add_argument("--small", action="store_true", help="tiny runs, for tests")
-    parser.add_argument("--table", action="append", choices=list(RECIPE),
+    parser.add_argument("--table", action="append", choices=[*RECIPE, *SWEEPS],
                         help="only this table (repeatable; default: all)")
     args = parser.parse_args(argv)
     problems = run(args.docs, args.runs, args.check, args.small, args.table)

@@ -25,12 +25,14 @@ def docs_tables(only: str | None = None) -> ModuleType:
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     if only is not None:
-        module.RECIPE = {only: module.RECIPE[only]}
+        module.RECIPE = {k: v for k, v in module.RECIPE.items() if k == only}
+        module.SWEEPS = {k: v for k, v in module.SWEEPS.items() if k == only}
     return module
 
 
 def copy_docs(folder: Path, dt: ModuleType) -> Path:
-    for doc in {d for recipe in dt.RECIPE.values() for d in recipe["docs"]}:
+    recipes = [*dt.RECIPE.values(), *dt.SWEEPS.values()]
+    for doc in {d for recipe in recipes for d in [*recipe["docs"], recipe.get("figure")] if d}:
         (folder / doc).parent.mkdir(parents=True, exist_ok=True)
         shutil.copy(ROOT / doc, folder / doc)
     return folder
@@ -86,7 +88,7 @@ def test_a_doc_without_the_markers_is_named(tmp_path):
 
 def test_the_checkout_has_the_markers_of_every_table():
     dt = docs_tables()
-    for name, recipe in dt.RECIPE.items():
+    for name, recipe in {**dt.RECIPE, **dt.SWEEPS}.items():
         for doc in recipe["docs"]:
             assert dt._pattern(name).search((ROOT / doc).read_text()), (doc, name)
 
@@ -105,6 +107,10 @@ def test_the_recipe_makes_its_runs_and_its_tables_check_clean(tmp_path):
     for recipe in dt.RECIPE.values():
         for _, name, _, _ in recipe["rows"]:
             assert json.loads((runs / name / "manifest.json").read_text())["status"] == "finished"
+    dose = [d for d in (runs / "dose").iterdir() if d.is_dir()]
+    assert len(dose) == 6  # --small: one seed of each of the six dial values
+    assert "| 0 (control) |" in written and "| 1 (default) |" in written
+    assert (docs / "docs" / "dose_response.png").stat().st_size > 10_000
 
 
 @pytest.mark.slow
