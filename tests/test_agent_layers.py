@@ -28,8 +28,22 @@ def test_benchmark_quick_run_prints_the_json_last(tmp_path) -> None:
     out = subprocess.run([sys.executable, str(ROOT / "scripts" / "bench_agent.py"), "--quick"],
                          capture_output=True, text=True, check=True, cwd=tmp_path).stdout
     result = json.loads(out.strip().splitlines()[-1])
-    assert set(result) == {"target", "us_per_step", "plain_us_per_step", "speedup",
+    assert set(result) == {"target", "us_per_step", "torch_us_per_step", "plain_us_per_step",
+                           "speedup", "torch_speedup", "compiled_over_torch",
                            "participant_train_s"}
     assert result["target"] == "q"
     # figures only: the speed-up is the benchmark's finding, not something a test can bound
     assert result["speedup"] > 0.0 and result["participant_train_s"] > 0.0
+
+
+@pytest.mark.slow
+def test_the_study_benchmark_compares_against_a_git_revision(tmp_path) -> None:
+    # two participants, one worker: the printed figures and the JSON, not a speed
+    out = subprocess.run([sys.executable, str(ROOT / "scripts" / "bench_study.py"),
+                          "--participants", "2", "--workers", "1", "--against", "HEAD"],
+                         capture_output=True, text=True, check=True, cwd=tmp_path).stdout
+    result = json.loads(out.strip().splitlines()[-1])
+    assert {"machine", "reference_s", "wall_s", "peak_rss_mb", "against", "against_wall_s",
+            "speedup"} <= set(result)
+    assert result["against"] == "HEAD" and result["speedup"] > 0.0
+    assert 0 < result["peak_rss_mb"] < 10_000

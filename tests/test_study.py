@@ -92,10 +92,15 @@ def test_same_config_same_tables_for_1_and_2_workers(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 def test_a_participant_does_not_depend_on_how_many_run(tmp_path: Path) -> None:
-    two = pd.read_csv(run(tmp_path, "two", small_config(tmp_path, 2)) / "trials.csv")
-    four = pd.read_csv(run(tmp_path, "four", small_config(tmp_path, 4)) / "trials.csv")
-    assert len(four) == 48
-    pd.testing.assert_frame_equal(two, four[four.participant < 2].reset_index(drop=True))
+    # 4, 8 and the paper's 22: participant 7's records are the same in the 8 and the 22
+    runs = {n: run(tmp_path, f"p{n}", small_config(tmp_path, n), "--workers", "2")
+            for n in (4, 8, 22)}
+    for table in ("trials.csv", "decisions.csv"):
+        frames = {n: pd.read_csv(d / table) for n, d in runs.items()}
+        assert sorted(frames[22].participant.unique()) == list(range(22))
+        for n in (4, 8):
+            shared = frames[22][frames[22].participant < n].reset_index(drop=True)
+            pd.testing.assert_frame_equal(frames[n], shared)
 
 
 @pytest.mark.slow
