@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 import functools
 import json
+import os
 import re
 import subprocess
 import sys
@@ -34,6 +35,11 @@ from typing import Any
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:  # run as a script from anywhere
     sys.path.insert(0, str(ROOT))
+# The statistics' linear algebra (statsmodels, through numpy's OpenBLAS) picks its kernels by
+# CPU; one fixed AVX2 kernel set makes the tables the same on every x86-64 machine of this
+# kind, as the runs are (their training is the compiled kernel, av_agent/compiled.py). Set
+# before numpy loads; a caller's own choice is kept.
+os.environ.setdefault("OPENBLAS_CORETYPE", "Haswell")
 
 from moodcross.analysis.compare import MUSIC_SHORT  # noqa: E402
 from moodcross.analysis.formatting import format_num as fn  # noqa: E402

@@ -8,6 +8,8 @@ import json
 import os
 import re
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 from types import ModuleType
 
@@ -114,9 +116,13 @@ def test_the_recipe_makes_its_runs_and_its_tables_check_clean(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(os.environ.get("MOODCROSS_DOCS_CHECK") != "1",
-                    reason="19 full-size runs (about 100 s each on 2 cores); set "
-                    "MOODCROSS_DOCS_CHECK=1 (and MOODCROSS_DOCS_RUNS=DIR to reuse finished runs)")
 def test_the_docs_tables_match_the_code(tmp_path):
+    """Every results table of README.md and docs/ remade from full-size runs (about 50 studies
+    and their statistics: ~25 min on a 2-core machine) and compared; as a script, so that its
+    fixed linear-algebra kernels apply (scripts/docs_tables.py). MOODCROSS_DOCS_RUNS=DIR
+    reuses the finished runs in DIR."""
     runs = os.environ.get("MOODCROSS_DOCS_RUNS") or str(tmp_path / "runs")
-    assert docs_tables().main(["--check", "--runs", runs]) == 0
+    proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "docs_tables.py"), "--check",
+                           "--runs", runs], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert "every table matches the code" in proc.stdout
