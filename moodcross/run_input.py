@@ -23,6 +23,7 @@ from moodcross.config import (
     resolve_driver_paths,
     with_params_file,
 )
+from moodcross.errors import MoodcrossError
 
 if TYPE_CHECKING:
     from drivers.registry import DriverFactory
@@ -167,7 +168,20 @@ def check_study(config: StudyConfig, settings: RunSettings) -> CheckedStudy:
     factory = load_driver(config.driver.name)
     validate_driver(config, spec.step_length, factory)
     check_size(config, settings)
+    check_kernel(config)
     return CheckedStudy(spec, factory)
+
+
+def check_kernel(config: StudyConfig) -> None:
+    """Refuse, before any worker, a compiled kernel this machine cannot run."""
+    if config.agent.kernel != "compiled":
+        return
+    from av_agent import compiled  # numpy and the C extension only, no torch
+
+    reason = compiled.unavailable()
+    if reason is not None:
+        raise MoodcrossError(f"agent.kernel = \"compiled\": {reason}; or set agent.kernel = "
+                             "\"torch\" (the batched-torch path, same maths)")
 
 
 def study_network(config: StudyConfig) -> NetworkSpec:

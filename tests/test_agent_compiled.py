@@ -124,3 +124,18 @@ def test_a_checkpoint_from_before_the_kernel_resumes_on_the_torch_path(tmp_path)
     loaded = LearnerPair.load(path)
     assert loaded.config == dataclasses.replace(pair.config, kernel="torch")
     assert torch.equal(loaded.trainer.flat, pair.trainer.flat)
+
+
+def test_a_study_whose_kernel_cannot_run_fails_before_any_worker(monkeypatch) -> None:
+    from moodcross.config import RunSettings, StudyConfig
+    from moodcross.errors import MoodcrossError
+    from moodcross.run_input import check_study
+
+    monkeypatch.setattr(compiled, "_module", lambda: "this CPU lacks AVX2 or FMA")
+    with pytest.raises(MoodcrossError, match='agent.kernel = "compiled": this CPU lacks AVX2 '
+                                             'or FMA; or set agent.kernel = "torch"'):
+        check_study(StudyConfig(participants=1), RunSettings())
+    torch_config = StudyConfig(participants=1)
+    torch_config = dataclasses.replace(
+        torch_config, agent=dataclasses.replace(torch_config.agent, kernel="torch"))
+    check_study(torch_config, RunSettings())  # the torch path needs no kernel
