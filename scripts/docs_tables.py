@@ -77,6 +77,16 @@ RECIPE: dict[str, dict[str, Any]] = {
             ("td", "mood-td-seed0", ["--seed", "0"], {"agent": {"target": "td"}}),
         ],
     },
+    "kernels": {  # docs/agent.md: the compiled kernel (default) against the torch path
+        "docs": ["docs/agent.md"],
+        "columns": ["unaware_aware", "welch_p", "gain_participant", "claims"],
+        "rows": [
+            (f"{kernel}, seed {seed}", f"mood-seed{seed}" if kernel == "compiled"
+             else f"mood-torch-seed{seed}", ["--seed", str(seed)],
+             {} if kernel == "compiled" else {"agent": {"kernel": "torch"}})
+            for kernel in ("compiled", "torch") for seed in (0, 1, 2)
+        ],
+    },
     "targets": {  # docs/design.md: the v1 record (moodcross 0.1's world, driver and lr)
         "docs": ["docs/design.md"],
         "columns": ["unaware_aware", "gain_happy_sad", "gain_participant", "claims", "music",
