@@ -72,6 +72,7 @@ def test_a_run_on_another_network_names_it_and_its_warnings(slow_net_run):
     stats = json.loads((slow_net_run / "report" / "stats.json").read_text())
     assert stats["provenance"]["network"]["warnings"] == manifest["network_warnings"]
     assert stats["provenance"]["network"]["name"].endswith("slowarms.toml")
+    assert "| training kernel (`agent.kernel`" in section and "| compiled |" in section
 
 
 @pytest.mark.slow
@@ -133,3 +134,11 @@ def test_driver_source_music_effect_and_calibration_are_read_or_not_recorded(tmp
     text = how_section(stats)
     assert "hand-set" in text and "targets = targets.toml" in text
     assert "| check-net warnings | none |" in text
+    # the kernel: a config without it predates the setting; no config, not recorded
+    assert p["kernel"] == "torch (the run predates agent.kernel)"
+    with (run_dir / "config.toml").open("a") as fh:
+        fh.write('[agent]\nkernel = "compiled"\n')
+    assert build_stats(load_run(run_dir))["provenance"]["kernel"] == "compiled"
+    from moodcross.analysis.provenance import kernel
+
+    assert kernel(None) == NOT_RECORDED

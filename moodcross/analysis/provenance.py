@@ -82,6 +82,14 @@ def _or_not_recorded(value: Any) -> Any:
     return NOT_RECORDED if value is None else value
 
 
+def kernel(config: dict[str, Any] | None) -> str:
+    """What trained the models: a run's config names it; one written before the setting
+    existed was trained by the torch path."""
+    if config is None:
+        return NOT_RECORDED
+    return str(_get(config, "agent.kernel") or "torch (the run predates agent.kernel)")
+
+
 def network(manifest: dict[str, Any] | None, config: dict[str, Any] | None) -> dict[str, Any]:
     inputs = _get(manifest, "inputs")
     inputs = inputs if isinstance(inputs, dict) else {}
@@ -197,6 +205,7 @@ def provenance(run: RunData) -> dict[str, Any]:
         "network": network(manifest, config),
         "driver": driver(config),
         "target": _or_not_recorded(_get(config, "agent.target")),
+        "kernel": kernel(config),
         "settings": settings(config),
         "workers": _or_not_recorded(_get(manifest, "workers")),
     }
