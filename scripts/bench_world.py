@@ -5,8 +5,10 @@ The bare loop resets the way the world does (loadState of an empty saved state),
 
 All three run the same SUMO options, the same two cars with the same fixed commands (AV FAST, the
 human forward at 12 m/s after 2 s, so no crash) and read the same values every step (lane,
-lane position and speed of each car, arrivals, collisions). Runs are interleaved so that
-machine noise hits both alike.
+lane position and speed of each car, arrivals, collisions). A car is done where the world
+ends it (its spec's `finish`, else its route's end); the cars left driving in SUMO are
+drained before the next reset, as the world does (loadState over driving cars leaves later
+cars stuck, SUMO 1.28). Runs are interleaved so that machine noise hits both alike.
 
     python scripts/bench_world.py [--trials 300]
 
@@ -46,21 +48,29 @@ def world_trial(world: World, seed: int) -> int:
     return steps
 
 
-def bare_trial(args: list[str], spec: NetworkSpec, seed: int, state: str | None) -> int:
-    """The trial in plain libsumo calls; reset by loadState of `state`, else by load()."""
+def bare_trial(args: list[str], spec: NetworkSpec, seed: int, state: str | None,
+               offsets: dict[str, dict[str, float]]) -> int:
+    """The trial in plain libsumo calls; reset by loadState of `state` (after draining the
+    cars still driving), else by load(). `offsets`: per car, each lane's start along its
+    route, to tell where it is done."""
     vehicle, simulation = libsumo.vehicle, libsumo.simulation
     if state is not None:
+        while vehicle.getIDCount():
+            libsumo.simulationStep()
         simulation.loadState(state)
     else:
         libsumo.load([*args, "--seed", str(seed)])
-    for vid, route, length in ((AV, "av_route", spec.av.length),
-                               (HUMAN, "human_route", spec.human.length)):
+    cars = ((AV, "av_route", spec.av), (HUMAN, "human_route", spec.human))
+    for vid, route, vtype in cars:
         vehicle.add(vid, route, typeID=f"{vid}_type", depart="0", departLane="0",
-                    departPos=repr(length), departSpeed="0")
+                    departPos=repr(vtype.depart_arc), departSpeed="0")
         vehicle.setSpeedMode(vid, 38)
         vehicle.setLaneChangeMode(vid, 0)
     vehicle.setSpeed(AV, spec.fast_speed)
     vehicle.setSpeed(HUMAN, 0.0)
+    finish = {vid: vtype.finish if vtype.finish is not None else float("inf")
+              for vid, _, vtype in cars}
+    vtype_of = {vid: vtype for vid, _, vtype in cars}
     done: set[str] = set()
     steps, started = 0, False
     while len(done) < 2:
@@ -72,9 +82,11 @@ def bare_trial(args: list[str], spec: NetworkSpec, seed: int, state: str | None)
         done.update(simulation.getArrivedIDList())
         for vid in (AV, HUMAN):
             if vid not in done:
-                vehicle.getLaneID(vid)
-                vehicle.getLanePosition(vid)
+                arc = offsets[vid][vehicle.getLaneID(vid)] + vehicle.getLanePosition(vid)
                 vehicle.getSpeed(vid)
+                if arc >= finish[vid]:
+                    vehicle.setSpeed(vid, vtype_of[vid].max_speed)  # drives off, as in the world
+                    done.add(vid)
         simulation.getCollisions()
     return steps
 
@@ -102,15 +114,16 @@ def main() -> None:
     world = World(spec)
     args = world.sumo_args  # the very options the world runs SUMO with
     state = world._pristine  # the same empty state the world resets from
+    offsets = {AV: world.av.offsets, HUMAN: world.human.offsets}
     times: dict[str, list[float]] = {"world": [], "bare": [], "bare_load": []}
     steps = set()
     for k in range(opts.trials):
         t0 = time.perf_counter()
         steps.add(world_trial(world, k))
         t1 = time.perf_counter()
-        steps.add(bare_trial(args, spec, k, state))
+        steps.add(bare_trial(args, spec, k, state, offsets))
         t2 = time.perf_counter()
-        steps.add(bare_trial(args, spec, k, None))
+        steps.add(bare_trial(args, spec, k, None, offsets))
         t3 = time.perf_counter()
         times["world"].append(t1 - t0)
         times["bare"].append(t2 - t1)
