@@ -15,6 +15,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from machine import machine  # scripts/machine.py: which machine a figure came from
+
 from sumo_net.netbuild import netconvert_binary
 
 
@@ -25,6 +27,7 @@ def _timed(cmd: list[str]) -> float:
 
 
 def main() -> None:
+    at_start = machine()
     cli = [sys.executable, "-m", "moodcross.cli"]
     with tempfile.TemporaryDirectory() as tmp:
         run = Path(tmp) / "run"
@@ -42,8 +45,8 @@ def main() -> None:
         check_s = _timed([*cli, "check-net", str(grid)])
     print(f"export trial 1: {first_s:.2f} s, trial {last}: {last_s:.2f} s; check-net on a 5x5 "
           f"grid: {check_s:.2f} s")
-    print(json.dumps({"export_first_s": round(first_s, 2), "export_last_s": round(last_s, 2),
-                      "check_net_grid_s": round(check_s, 2)}))
+    print(json.dumps({"machine": at_start, "export_first_s": round(first_s, 2),
+                      "export_last_s": round(last_s, 2), "check_net_grid_s": round(check_s, 2)}))
 
 
 if __name__ == "__main__":

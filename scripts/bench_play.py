@@ -28,6 +28,8 @@ import numpy as np
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
 
+from machine import machine  # noqa: E402  (scripts/machine.py)
+
 from av_agent import LearnerPair  # noqa: E402
 from drivers.human import EXAMPLE_KEYS  # noqa: E402
 from moodcross.config import StudyConfig  # noqa: E402
@@ -102,7 +104,8 @@ def main() -> None:
           f"{p.max() * 1e3:.2f} ms (target 100 ms); training after a trial: mean "
           f"{np.mean(train):.3f} s, max {np.max(train):.3f} s (pause {PAUSE_S:g} s)")
     print(json.dumps({
-        "seconds": round(float(p.sum()), 3), "steps": int(len(p)), "target_step_s": 0.1,
+        "machine": machine(), "seconds": round(float(p.sum()), 3), "steps": int(len(p)),
+        "target_step_s": 0.1,
         "mean_step_s": round(float(p.mean()), 6), "worst_step_s": round(float(p.max()), 6),
         "p99_step_s": round(float(np.percentile(p, 99)), 6),
         "train_mean_s": round(float(np.mean(train)), 4),

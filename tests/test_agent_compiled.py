@@ -8,8 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from av_agent import AgentConfig, AgentError, LearnerPair
-from av_agent import compiled
+from av_agent import AgentConfig, AgentError, LearnerPair, compiled
 from av_agent.bench import synthetic_trial
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
