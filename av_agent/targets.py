@@ -20,6 +20,7 @@ episode reward).
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -30,9 +31,13 @@ if TYPE_CHECKING:
 
 
 def mc_targets(length: int, reward: float, gamma: float) -> np.ndarray:
-    """gamma^(T-i) * r_T for i = 1..T, as float32."""
-    powers = np.arange(length - 1, -1, -1, dtype=np.float64)
-    return (gamma ** powers * reward).astype(np.float32)
+    """gamma^(T-i) * r_T for i = 1..T, as float32.
+
+    The powers come from the C library's pow(), one at a time: numpy's array power takes
+    another implementation on AVX-512 machines (SVML), which can round differently, and a
+    study's floats must not depend on the CPU (av_agent/compiled.py)."""
+    powers = np.array([math.pow(gamma, k) for k in range(length - 1, -1, -1)], np.float64)
+    return (powers * reward).astype(np.float32)
 
 
 def td_targets(rewards: torch.Tensor, dones: torch.Tensor, next_q: torch.Tensor,
