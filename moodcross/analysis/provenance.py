@@ -40,11 +40,13 @@ PAPER_SETTINGS: tuple[tuple[str, Any, str], ...] = (
     ("agent.hidden", 32, "the paper's two layers of 32"),
     ("agent.replay_trials", 20, "the paper's 20 trials per replay sample"),
     ("agent.iterations", 100, "the paper's 100 iterations"),
-    ("agent.learning_rate", None, "not stated in the paper; chosen on the study itself "
-     "(docs/agent.md)"),
+    ("agent.learning_rate", None, "not stated in the paper, nor is the optimiser: Adam's own "
+     "default 1e-3, chosen on no result (docs/agent.md)"),
     ("agent.target", None, "the paper's update is ambiguous; q is the update as written "
      "(docs/config.md, docs/design.md)"),
     ("agent.target_sync", None, "not in the paper; needed by the bootstrapping targets"),
+    ("agent.kernel", None, "not in the paper: the same maths either way; 'compiled' fixes the "
+     "rounding, the same on every AVX2 machine (docs/agent.md)"),
     ("brake_wait_from", None, "the paper's 3-5 s wait; 'stop' starts it once the AV stands "
      "still, since waiting needs a stopped car"),
     ("network.spec", None, "the paper's screen geometry is not given; a SUMO crossing in its "
