@@ -21,6 +21,11 @@ TARGETS = ("q", "mc", "td")
 KERNELS = ("compiled", "torch")
 COMPILED_MAX_HIDDEN = 128  # av_agent/_kernel.c holds a hidden layer in at most 16 registers
 
+
+def compiled_fits(hidden: int) -> bool:
+    """Whether the compiled kernel takes this hidden width (whole AVX2 registers of 8)."""
+    return hidden % 8 == 0 and hidden <= COMPILED_MAX_HIDDEN
+
 # The default crossing (sumo_net/networks/crossing): 160 m routes, 16 m/s top speed, 59 s
 # maximum trial (derived from its routes). A swapped network passes its own values.
 DEFAULT_OBS_SCALE = (160.0, 160.0, 16.0, 16.0, 59.0, 1.0, 1.0, 1.0, 1.0)
@@ -106,7 +111,7 @@ class AgentConfig:
             raise AgentError(f"'shared_init' must be a bool (got {self.shared_init!r})")
         if self.kernel not in KERNELS:
             raise AgentError(f"unknown kernel {self.kernel!r}; available: {', '.join(KERNELS)}")
-        if self.kernel == "compiled" and (self.hidden % 8 or self.hidden > COMPILED_MAX_HIDDEN):
+        if self.kernel == "compiled" and not compiled_fits(self.hidden):
             raise AgentError(f"kernel 'compiled' needs 'hidden' a multiple of 8 up to "
                              f"{COMPILED_MAX_HIDDEN} (got {self.hidden}); or kernel = \"torch\"")
 

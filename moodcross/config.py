@@ -22,7 +22,7 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, ClassVar, NoReturn
 
-from av_agent.config import COMPILED_MAX_HIDDEN, KERNELS, TARGETS, AgentConfig
+from av_agent.config import COMPILED_MAX_HIDDEN, KERNELS, TARGETS, AgentConfig, compiled_fits
 from moodcross.errors import ConfigError
 from sumo_net.timing import BRAKE_WAIT_FROM
 
@@ -170,7 +170,7 @@ class AgentSettings:
         _check(self, "agent.target_sync", int, 1, 1_000_000)
         _check(self, "agent.shared_init", bool)
         _check(self, "agent.kernel", str, choices=KERNELS)
-        if self.kernel == "compiled" and (self.hidden % 8 or self.hidden > COMPILED_MAX_HIDDEN):
+        if self.kernel == "compiled" and not compiled_fits(self.hidden):
             raise ConfigError(f"agent.hidden = {self.hidden}: kernel \"compiled\" needs a "
                               f"multiple of 8 up to {COMPILED_MAX_HIDDEN}; or set "
                               "agent.kernel = \"torch\"")

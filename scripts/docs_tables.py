@@ -249,6 +249,11 @@ def _nets(runs: Path) -> Path:
     return folder
 
 
+#: `moodcross run` of this checkout (not of whatever is installed), quiet, no report
+MOODCROSS_RUN = [sys.executable, "-c", "import sys; from moodcross.cli import main; "
+                 "sys.exit(main())", "run", "--quiet", "--no-report", "--force"]
+
+
 def make_run(runs: Path, name: str, args: list[str], overrides: dict[str, Any],
              small: bool) -> Path:
     """The run directory `runs/name`, made with `moodcross run` unless it is finished."""
@@ -260,9 +265,7 @@ def make_run(runs: Path, name: str, args: list[str], overrides: dict[str, Any],
         args = [a.replace("{nets}", nets) for a in args]
     settings = (SMALL | {"agent": SMALL["agent"] | overrides.get("agent", {})}) if small else {}
     settings |= {k: v for k, v in overrides.items() if k != "agent" or not small}
-    command = [sys.executable, "-c", "import sys; from moodcross.cli import main; "
-               "sys.exit(main())", "run", *args, "--out", str(run_dir),
-               "--quiet", "--no-report", "--force"]
+    command = [*MOODCROSS_RUN, *args, "--out", str(run_dir)]
     if settings:
         runs.mkdir(parents=True, exist_ok=True)
         config = runs / f"{name}.toml"
@@ -328,10 +331,8 @@ def make_sweep_runs(runs: Path, recipe: dict[str, Any], small: bool) -> list[tup
             folder.mkdir(parents=True, exist_ok=True)
             config_file = folder / f"{combo.name}.toml"
             config_file.write_text(to_toml(config), encoding="utf-8")
-            subprocess.run([sys.executable, "-c", "import sys; from moodcross.cli import main; "
-                            "sys.exit(main())", "run", "--config", str(config_file), "--out",
-                            str(run_dir), "--quiet", "--no-report", "--force"],
-                           check=True, cwd=ROOT)
+            subprocess.run([*MOODCROSS_RUN, "--config", str(config_file), "--out",
+                            str(run_dir)], check=True, cwd=ROOT)
         made.append((combo, run_dir))
     return made
 
