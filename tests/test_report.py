@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import multiprocessing
+import os
 import re
 import subprocess
 import sys
@@ -12,7 +14,9 @@ from pathlib import Path
 import matplotlib.image
 import pandas as pd
 import pytest
+from matplotlib.figure import Figure
 
+from moodcross.analysis.figures import DRAWERS, write_figures
 from moodcross.analysis.report import STATS_KEYS, write_report
 from moodcross.analysis.style import FIGURE_FILES
 from moodcross.analysis.synth import SynthEffects, write_synthetic_run
@@ -183,3 +187,31 @@ def test_a_full_size_study_is_reported(full_study):
     assert stats["run"]["n_trials"] == 4224 and stats["run"]["n_decisions"] > 14_000
     assert stats["robustness"]["subsample_size"] == 16
     print(f"full study: {wall:.2f} s wall, {inner:.2f} s from import to report")
+
+
+@pytest.mark.slow
+def test_figures_drawn_in_two_processes_are_the_bytes_one_process_draws(report_dir, tmp_path):
+    stats = _strict_json(report_dir / "stats.json")
+    write_figures(stats, tmp_path / "one", jobs=1)
+    write_figures(stats, tmp_path / "two", jobs=2)
+    one = {p.name: p.read_bytes() for p in (tmp_path / "one").iterdir()}
+    two = {p.name: p.read_bytes() for p in (tmp_path / "two").iterdir()}
+    assert set(one) == EXPECTED_FIGURES and one == two
+
+
+def test_a_figure_failing_in_the_drawing_child_is_raised_here(report_dir, tmp_path,
+                                                              monkeypatch):
+    stats = _strict_json(report_dir / "stats.json")
+    parent = os.getpid()
+
+    def draw(stats):
+        if os.getpid() != parent:
+            raise ValueError("broken figure in the child")
+        time.sleep(0.05)  # leave the child figures to take
+        return Figure(figsize=(1, 1))
+
+    for key in DRAWERS:
+        monkeypatch.setitem(DRAWERS, key, draw)
+    with pytest.raises(ValueError, match="broken figure in the child"):
+        write_figures(stats, tmp_path / "figs", jobs=2)
+    assert not multiprocessing.active_children()
