@@ -16,11 +16,13 @@ one is asked for), `report_failed`, `failed` or `interrupted` (with the command 
 
 from __future__ import annotations
 
+import importlib
 import os
 import platform
 import shlex
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Callable
 from datetime import UTC, datetime
@@ -168,10 +170,13 @@ def _execute(config: StudyConfig, settings: RunSettings, out: Path,
                 cwd=os.getcwd(), commit=_commit(), versions=versions(), inputs=inputs,
                 junction_control=spec.junction_control, network_warnings=list(spec.warnings))
             stop.on_abort = lambda: end("interrupted", resume=resume_command(run_dir))
-            _run_participants(config, settings, run_dir, stop, progress, checked)
+            warm = _Warm("moodcross.analysis.report") if report else None
+            _run_participants(config, settings, run_dir, stop, progress, checked,
+                              None if warm is None else warm.start)
             merge_parts(run_dir, config.participants)
             _warn_timeouts(run_dir, spec)
-            if report:
+            if warm is not None:
+                warm.join()
                 _write_report(run_dir, end)
             end("finished")
         except RunInterrupted as exc:
@@ -238,7 +243,8 @@ def timeout_warning(av_share: float, human_share: float, limit: float) -> str | 
 
 def _run_participants(config: StudyConfig, settings: RunSettings, run_dir: Path,
                       stop: StopSignals, advance: Callable[[int], None] | None,
-                      checked: CheckedStudy) -> None:
+                      checked: CheckedStudy, on_tail: Callable[[], None] | None = None
+                      ) -> None:
     per_participant = config.blocks * config.trials_per_block
     pending = [p for p in range(config.participants)
                if not ParticipantFiles(run_dir, p).is_done(per_participant)]
@@ -256,7 +262,7 @@ def _run_participants(config: StudyConfig, settings: RunSettings, run_dir: Path,
         else:
             workers = max(1, min(settings.worker_count(), len(pending) or 1))
             failures = run_processes(config, pending, run_dir, workers, progress, stop,
-                                     checked)
+                                     checked, on_tail)
     finally:
         progress.close()
         stop.raise_now = True
@@ -275,6 +281,27 @@ def _run_participants(config: StudyConfig, settings: RunSettings, run_dir: Path,
     if unfinished:  # a worker died and took participants that never started with it
         raise MoodcrossError(f"{len(unfinished)} participant(s) did not run because a worker "
                              f"died; continue with `{resume_command(run_dir)}`")
+
+
+class _Warm:
+    """A module imported in a thread of its own once the workers are forked (a fork while
+    another thread imports could leave a worker holding a held import lock): the report's
+    statistics and plotting libraries (~1.5 s) load while the last participants run on the
+    cores they leave idle, instead of before the first one."""
+
+    def __init__(self, module: str) -> None:
+        self.module = module
+        self._thread: threading.Thread | None = None
+
+    def start(self) -> None:
+        if self._thread is None:
+            self._thread = threading.Thread(target=importlib.import_module, args=(self.module,),
+                                            name="moodcross-import")
+            self._thread.start()
+
+    def join(self) -> None:
+        if self._thread is not None:
+            self._thread.join()
 
 
 def _write_report(run_dir: Path, end) -> None:

@@ -83,8 +83,10 @@ def _resolved(checked: CheckedStudy | None) -> dict[str, object]:
 
 
 def run_processes(config: StudyConfig, pending: Sequence[int], run_dir: Path, workers: int,
-                  progress: Progress, stop: StopSignals,
-                  checked: CheckedStudy) -> list[Failure]:
+                  progress: Progress, stop: StopSignals, checked: CheckedStudy,
+                  on_tail: Callable[[], None] | None = None) -> list[Failure]:
+    """Run the pending participants over `workers` forked processes; `on_tail` is called once,
+    here, when fewer participants are left than workers (a core is about to go idle)."""
     # fork starts workers in milliseconds and this process holds no simulation or threads
     # yet; elsewhere spawn is the safe default.
     ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
@@ -114,6 +116,9 @@ def run_processes(config: StudyConfig, pending: Sequence[int], run_dir: Path, wo
     try:
         while remaining and stop.signum is None:
             done, remaining = wait(remaining, timeout=0.1, return_when=FIRST_COMPLETED)
+            if on_tail is not None and len(remaining) < workers:
+                on_tail()
+                on_tail = None
             drain()
             for future in sorted(done, key=futures.__getitem__):
                 p = futures[future]
