@@ -5,31 +5,13 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import errno
 import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import NoReturn
 
-# Each package's one error class, looked up only if that package was imported: an error
-# class of a module that never loaded cannot have been raised, and check-net should not pay
-# for importing torch or matplotlib. Nothing heavy is imported at module level either, so a
-# Ctrl-C in the first moments already meets main()'s handler.
-_ERROR_CLASSES = (("sumo_net.errors", "NetworkError"), ("drivers.base", "DriverError"),
-                  ("av_agent", "AgentError"), ("moodcross.errors", "MoodcrossError"),
-                  ("moodcross.analysis.report", "ReportError"))
-# the disk, not the code: one line, no traceback
-_DISK_ERRORS = (errno.ENOSPC, errno.EDQUOT, errno.EROFS)
-
-
-def _is_user_error(exc: BaseException) -> bool:
-    classes: list[type[BaseException]] = []
-    for module, name in _ERROR_CLASSES:
-        found = getattr(sys.modules.get(module), name, None)
-        if isinstance(found, type):
-            classes.append(found)
-    return isinstance(exc, tuple(classes))
+from moodcross.errors import DISK_ERRORS, is_user_error
 
 
 def _network_error(message: str) -> Exception:
@@ -391,7 +373,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 # a KeyboardInterrupt; held back, it arrives as one once the import is done. A command in
 # _CHECKS_FIRST checks its input first and preloads itself.
 _CHECKS_FIRST = {"run"}
-_PRELOAD = {"run": ("moodcross.runner", "moodcross.analysis.report"),
+_PRELOAD = {"run": ("moodcross.runner",),  # the report's modules: see runner._Warm
             "sweep": ("moodcross.sweep", "moodcross.runner", "moodcross.analysis.compare"),
             "play": ("moodcross.runner",), "report": ("moodcross.analysis.report",),
             "compare": ("moodcross.analysis.compare",)}
@@ -402,11 +384,8 @@ def _preload(args: argparse.Namespace) -> None:
 
     from moodcross.stopping import blocked_signals
 
-    modules = _PRELOAD.get(args.command, ())
-    if getattr(args, "no_report", False):
-        modules = tuple(m for m in modules if m != "moodcross.analysis.report")
     with blocked_signals():
-        for module in modules:
+        for module in _PRELOAD.get(args.command, ()):
             importlib.import_module(module)
 
 
@@ -420,11 +399,11 @@ def _main(given: Sequence[str] | None) -> int:
     try:
         return int(args.func(args))
     except Exception as exc:
-        if isinstance(exc, OSError) and exc.errno in _DISK_ERRORS:
+        if isinstance(exc, OSError) and exc.errno in DISK_ERRORS:
             print(f"moodcross: error: {exc.filename or 'a file'}: cannot write: "
                   f"{exc.strerror}", file=sys.stderr)
             return 2
-        if not _is_user_error(exc):
+        if not is_user_error(exc):
             raise
         code = getattr(exc, "exit_code", None)  # a run stopped by a signal: 128 + signal
         print(f"moodcross: {'' if code else 'error: '}{exc}", file=sys.stderr)

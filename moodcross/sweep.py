@@ -10,13 +10,15 @@ A sweep file (TOML) names a base configuration and the axes to vary (docs/sweep.
     "agent.target" = ["mc", "td"]    # any config key, dotted; "driver.params.<name>" too
 
 Each combination is run by `runner.run_study` exactly as `moodcross run` would run it (same
-config.toml, same records), into DIR/<axis>-<value>__<axis>-<value>...; a finished run is
-skipped, an interrupted one resumed. Runs go one after another, each over the worker pool (or
-Ray), with one progress bar over all runs' trials.
+config.toml, same records, its report), into DIR/<axis>-<value>__<axis>-<value>...; a finished
+run is skipped, an interrupted one resumed. Runs go side by side, as many as there are workers,
+each in a process of its own with its share of them (moodcross.lanes; with Ray, one after
+another over the cluster), with one progress bar over all runs' trials.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 import math
@@ -203,36 +205,46 @@ def run_sweep(path: Path | str, out: Path, *, workers: int = 0, backend: str = "
               ray_address: str | None = None, quiet: bool = False) -> Path:
     """Run (or finish) every combination of the sweep file into `out`; write the comparison.
 
-    Returns `out / "comparison"`."""
+    With the process backend, runs go side by side in lanes (moodcross.lanes), as many as
+    there are workers (each with `workers // lanes` of them); with Ray, one after another
+    over the cluster. Every run writes its report as it finishes. Returns `out / "comparison"`."""
+    from moodcross import lanes
     from moodcross.analysis.compare import write_comparison
     from moodcross.runner import run_study
 
     combos = load_sweep(path)
     out = Path(out)
-    RunSettings(workers=workers, backend=backend, ray_address=ray_address)  # fail before running
+    base = RunSettings(workers=workers, backend=backend, ray_address=ray_address)
     total = sum(c.config.participants * c.config.blocks * c.config.trials_per_block
                 for c in combos)
     # a bar on a terminal, one plain line per run in a log file
     bar = Progress(total, 0, len(combos), 0, quiet=quiet, unit="run")
-    fresh: list[Path] = []
+    todo: list[lanes.LaneRun] = []
     try:
         for combo in combos:
             run_dir = out / combo.name
             if _finished(run_dir, combo.config):
                 bar.trial(combo.config.participants * combo.config.blocks
                           * combo.config.trials_per_block)
+                bar.participant_done(combo.name)
             else:
                 resume = run_dir.is_dir() and any(run_dir.iterdir())
-                settings = RunSettings(workers=workers, backend=backend,
-                                       ray_address=ray_address, out=run_dir, resume=resume,
-                                       quiet=True)
-                run_study(combo.config, settings, progress=bar.trial)
-                fresh.append(run_dir)
-            bar.participant_done(combo.name)
+                todo.append(lanes.LaneRun(combo.name, combo.config, RunSettings(
+                    workers=workers, backend=backend, ray_address=ray_address, out=run_dir,
+                    resume=resume, quiet=True)))
+        count, per_lane = lanes.lane_split(base.worker_count(), len(todo))
+        if backend == "process" and count > 1 and lanes.available():
+            todo = [lanes.LaneRun(r.name, r.config, dataclasses.replace(
+                r.settings, workers=per_lane)) for r in todo]
+            lanes.run_lanes(todo, count, bar.trial, bar.participant_done)
+        else:
+            for run in todo:
+                run_study(run.config, run.settings, report=True, progress=bar.trial)
+                bar.participant_done(run.name)
     finally:
         bar.close()
     runs = [out / c.name for c in combos]
-    # a run finished here gets its own report, as `moodcross run` would write it
-    return write_comparison(runs, out / "comparison", reports_for=fresh + [
-        r for r in runs if not (r / "report" / "stats.json").is_file()])
-
+    fresh = [out / r.name for r in todo]
+    # every run made here wrote its report; a finished one from before without one gets it
+    return write_comparison(runs, out / "comparison", stats_from=fresh, reports_for=[
+        r for r in runs if r not in fresh and not (r / "report" / "stats.json").is_file()])

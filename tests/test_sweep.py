@@ -5,8 +5,12 @@ sweep file's format and its errors."""
 from __future__ import annotations
 
 import csv
+import json
+import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -50,7 +54,11 @@ def test_progress_to_a_file_is_one_plain_line_per_run(swept):
     err = (root / "sweep.err").read_text()
     assert "\r" not in err  # no bar redraws in a log file
     lines = [ln for ln in err.splitlines() if ln.startswith("moodcross: run ")]
-    assert [ln.split(" done (")[0] for ln in lines] == [f"moodcross: run {n}" for n in RUNS]
+    # runs go side by side (two lanes here), so a line per run in the order they finish
+    assert sorted(ln.split(" done (")[0] for ln in lines) == [f"moodcross: run {n}"
+                                                                for n in sorted(RUNS)]
+    assert [ln.split(" done (")[1].split(" runs")[0] for ln in lines] == \
+        [f"{k}/4" for k in range(1, 5)]
     assert lines[-1].split(" done (")[1].startswith("4/4 runs, 32/32 trials")
 
 
@@ -220,3 +228,100 @@ def test_ray_backend_gives_the_same_runs(swept, tmp_path):
               "--workers", "2", "--quiet")
     name = "seed-1__driver-mood-blind"
     assert _files(tmp_path / "ray" / name) == _files(out / name)
+
+
+def _descendants(pid: int) -> set[int]:
+    """Every process below `pid` (the lanes are their own process groups)."""
+    parents: dict[int, int] = {}
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                parents[int(entry.name)] = int(
+                    (entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            except OSError:
+                continue
+    found, frontier = set(), {pid}
+    while frontier:
+        frontier = {c for c, p in parents.items() if p in frontier} - found
+        found |= frontier
+    return found
+
+
+def _alive(pids: set[int]) -> set[int]:
+    left = set()
+    for pid in pids:
+        try:
+            if Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z":
+                left.add(pid)
+        except OSError:
+            continue
+    return left
+
+
+def _started_sweep(root: Path, out: Path) -> subprocess.Popen:
+    """The module's sweep, in a session of its own, once both lanes have written a trial."""
+    proc = subprocess.Popen([sys.executable, "-m", "moodcross.cli", "sweep",
+                             str(root / "sweep.toml"), "--out", str(out), "--workers", "2",
+                             "--quiet"], start_new_session=True, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120  # a hang guard, not a speed bound
+    while len(list(out.glob("*/parts/p000.trials.csv"))) < 2:
+        assert proc.poll() is None, proc.stderr.read()
+        assert time.monotonic() < deadline
+        time.sleep(0.01)
+    return proc
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("sig", "to_group"), [(signal.SIGINT, True), (signal.SIGTERM, False)])
+def test_a_signal_stops_every_lane_and_the_rerun_is_identical(swept, tmp_path, sig, to_group):
+    root, whole = swept
+    out = tmp_path / "out"
+    proc = _started_sweep(root, out)
+    below = _descendants(proc.pid)
+    (os.killpg if to_group else os.kill)(proc.pid, sig)  # Ctrl-C reaches the sweep's group
+    proc.wait(timeout=120)
+    err = proc.stderr.read()
+    assert proc.returncode == 128 + sig, err
+    assert f"interrupted by {signal.Signals(sig).name}" in err and "Traceback" not in err
+    assert "the same `moodcross sweep` command continues" in err.splitlines()[-1]
+    time.sleep(0.2)
+    assert not _alive(below)
+    statuses = {json.loads((d / "manifest.json").read_text())["status"]
+                for d in out.iterdir() if (d / "manifest.json").exists()}
+    assert "interrupted" in statuses and statuses <= {"interrupted", "finished"}
+    moodcross("sweep", str(root / "sweep.toml"), "--out", str(out), "--workers", "2",
+              "--quiet")
+    for name in RUNS:
+        assert _files(out / name) == _files(whole / name), name
+
+
+@pytest.mark.slow
+def test_lanes_die_with_a_killed_sweep(swept, tmp_path):
+    root, _ = swept
+    proc = _started_sweep(root, tmp_path / "out")
+    below = _descendants(proc.pid)
+    assert len(below) >= 4  # two lanes, each with its worker
+    proc.kill()
+    proc.wait()
+    deadline = time.monotonic() + 60  # a hang guard
+    while _alive(below) and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert not _alive(below)
+
+
+@pytest.mark.slow
+def test_a_failing_run_is_one_line_naming_it_and_the_others_finish(tmp_path):
+    write(tmp_path / "small.toml", SMALL)
+    # a driver name is looked up when its run starts, in its lane
+    sweep = write(tmp_path / "sweep.toml", 'base = "small.toml"\n[axes]\n'
+                  'driver = ["mood", "no_such_driver"]\n')
+    proc = moodcross("sweep", str(sweep), "--out", str(tmp_path / "out"), "--workers", "2",
+                     "--quiet", check=False)
+    assert proc.returncode == 2, proc.stderr
+    last = proc.stderr.strip().splitlines()[-1]
+    assert last.startswith("moodcross: error: run driver-no_such_driver: unknown driver "
+                           "'no_such_driver'"), last
+    assert "Traceback" not in proc.stderr
+    good = json.loads((tmp_path / "out" / "driver-mood" / "manifest.json").read_text())
+    assert good["status"] == "finished"

@@ -129,15 +129,24 @@ def _names(run_dirs: list[Path]) -> list[str]:
     return names if len(set(names)) == len(names) else [str(d) for d in run_dirs]
 
 
-def compare_rows(run_dirs: list[Path], reports_for: Sequence[Path] = ()) -> tuple[list[str], list]:
-    """(axes, rows) of the runs; the runs in `reports_for` also get their full report."""
+def compare_rows(run_dirs: list[Path], reports_for: Sequence[Path] = (),
+                 stats_from: Sequence[Path] = ()) -> tuple[list[str], list]:
+    """(axes, rows) of the runs; the runs in `reports_for` also get their full report. For the
+    runs in `stats_from` (a sweep's runs whose report it has just written) the statistics are
+    read from report/stats.json instead of computed again: the same values, as JSON keeps
+    every float."""
     if not run_dirs:
         raise ReportError("no run directories to compare")
     configs = [_config(Path(d)) for d in run_dirs]
     axes = axes_of(configs)
     wanted = {Path(r).resolve() for r in reports_for}
+    written = {Path(r).resolve() for r in stats_from} - wanted
     rows = []
     for name, d, config in zip(_names(run_dirs), run_dirs, configs, strict=True):
+        if Path(d).resolve() in written:
+            rows.append(row_of(name, config, axes, json.loads(
+                (Path(d) / "report" / "stats.json").read_text(encoding="utf-8"))))
+            continue
         stats = build_stats(load_run(Path(d)))
         if Path(d).resolve() in wanted:
             write_report_files(stats, Path(d) / "report")
@@ -283,16 +292,18 @@ MARKER = ".moodcross-comparison"
 
 
 def write_comparison(run_dirs: Sequence[Path], out: Path, reports_for: Sequence[Path] = (),
-                     echo: Callable[[str], None] | None = None) -> Path:
+                     echo: Callable[[str], None] | None = None,
+                     stats_from: Sequence[Path] = ()) -> Path:
     """Compare the runs into `out` (comparison.csv, comparison.md, gain_by_<axis>.png).
 
     `out` is a new or empty folder, or one an earlier comparison made (its marker); there
     only files that comparison wrote and nobody changed since are replaced or removed, and
     any other file in the way is refused, named, before anything is written. `echo`, if
-    given, receives the plain-text table (`terminal_table`)."""
+    given, receives the plain-text table (`terminal_table`); `stats_from`, see
+    `compare_rows`."""
     out = Path(out)
     earlier = _check_out(out)
-    axes, rows = compare_rows(list(run_dirs), list(reports_for))
+    axes, rows = compare_rows(list(run_dirs), list(reports_for), list(stats_from))
     if echo is not None:
         echo(terminal_table(axes, rows))
     names = ["comparison.csv", "comparison.md"] + [
