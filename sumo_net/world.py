@@ -96,6 +96,7 @@ class _Car:
 
 
 _open_world: World | None = None
+_DRAIN_STEPS = 10_000  # steps the last trial's cars get to leave before a reload instead
 
 
 def open_world() -> World | None:
@@ -151,9 +152,10 @@ class World:
         _open_world = self
         self._events = spec.decision_positions[1:]
         self._time_limit = spec.max_trial_time - 1e-9
-        # Without background traffic SUMO draws no random numbers for our two deterministic
-        # cars, so every trial can start from one saved empty state: loadState takes ~0.7 ms
-        # where load() takes ~3.5 ms, and gives bit-identical trials (tests/test_world.py).
+        # Without background traffic nothing random reaches our two cars (sigma 0: SUMO's lane
+        # RNGs are drawn from, but the draws change no speed), so every trial can start from
+        # one saved empty state: loadState takes ~1.2 ms where load() takes ~5 ms, and gives
+        # bit-identical trials whatever the seed (tests/test_world.py).
         # Background traffic may be random, so it reloads with each trial's own --seed.
         self._pristine: str | None = None
         if spec.route_file is None:
@@ -168,7 +170,7 @@ class World:
         self._check_open()
         with _sumo_errors(self.spec):
             # loadState over vehicles still driving leaves every later car stuck at speed 0
-            # (SUMO 1.28), so a trial cut short (a crash, a reset mid-trial) reloads instead.
+            # (SUMO 1.28): they are driven off first, or, if they cannot be, SUMO reloads.
             if self._pristine is not None and self._drained():
                 libsumo.simulation.loadState(self._pristine)
             else:
@@ -317,15 +319,22 @@ class World:
         car.set_speed(cmd.speed if kind is CommandKind.FORWARD else 0.0)
 
     def _drained(self) -> bool:
-        """No vehicle left in SUMO: after a trial whose cars both finished, those that ended
-        before their route's end (a spec's `finish`) drive off first (~1 ms)."""
+        """No vehicle left in SUMO. Cars of the last trial still in it (ended before their
+        route's end, or cut short by a crash, the time limit or a reset) are driven off at
+        full speed first: a few dozen steps, ~0.3 ms, where a reload takes ~5 ms."""
         count = libsumo.vehicle.getIDCount
-        if count() and self.av.done and self.human.done and not self._crashed:
-            for _ in range(100_000):
-                libsumo.simulationStep()
-                if not count():
-                    break
-        return count() == 0
+        if not count():
+            return True
+        present = set(libsumo.vehicle.getIDList())
+        for car in (self.av, self.human):
+            if car.vid in present:
+                libsumo.vehicle.setSpeedMode(car.vid, _FREE_MODE)
+                libsumo.vehicle.setSpeed(car.vid, car.vtype.max_speed)
+        for _ in range(_DRAIN_STEPS):
+            libsumo.simulationStep()
+            if not count():
+                return True
+        return False  # a car that cannot drive off (reload instead)
 
     def _detect_crash(self) -> bool:
         """A crash of the AV-human pair: SUMO's junction collision, or a footprint overlap

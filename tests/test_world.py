@@ -218,6 +218,21 @@ def test_fast_reset_equals_a_seeded_reload_and_the_seed_is_unused(crossing, make
     assert a == b == c == d
 
 
+@pytest.mark.parametrize("cut", ["crash", "timeout"])
+def test_a_trial_cut_short_is_driven_off_and_the_next_starts_clean(crossing, make_world,
+                                                                   monkeypatch, cut) -> None:
+    spec = crossing if cut == "crash" else replace(crossing, max_trial_time=5.0)
+    world = make_world(spec)
+    whole = run_trial(world, human_speed=11.0, delay=0.5)
+    reloads = []
+    monkeypatch.setattr(libsumo, "load", lambda args: reloads.append(args))
+    last = run_trial(world, human_speed=13.5)[-1]
+    assert last.crashed if cut == "crash" else last.timed_out
+    assert libsumo.vehicle.getIDCount() == 2  # both cars still in SUMO
+    assert run_trial(world, human_speed=11.0, delay=0.5) == whole
+    assert reloads == []  # from the saved state, not a reload
+
+
 def test_a_reset_in_mid_trial_starts_a_clean_trial(crossing, make_world) -> None:
     world = make_world(crossing)
     whole = run_trial(world, human_speed=11.0, delay=0.5)
