@@ -1,14 +1,15 @@
 """Benchmark: full trials through the World versus the same trial as a bare libsumo loop.
 
-The bare loop resets the way the world does (loadState of an empty saved state), so
-`overhead` measures the world's own bookkeeping; a bare loop reset by load() is shown too.
+The bare loop resets the way the world does (once the cars have left, the next trial starts
+where the simulation is, its clock counted from there), so `overhead` measures the world's own
+bookkeeping; a bare loop reset by load() is shown too.
 
 All three run the same SUMO options, the same two cars with the same fixed commands (AV FAST, the
 human forward at 12 m/s after 2 s, so no crash) and read the same values every step (lane,
 lane position and speed of each car, arrivals, collisions). A car is done where the world
 ends it (its spec's `finish`, else its route's end); the cars left driving in SUMO are
-drained before the next reset, as the world does (loadState over driving cars leaves later
-cars stuck, SUMO 1.28). Runs are interleaved so that machine noise hits both alike.
+drained before the next reset, as the world does. Runs are interleaved so that machine noise
+hits both alike.
 
     python scripts/bench_world.py [--trials 300]
 
@@ -48,22 +49,22 @@ def world_trial(world: World, seed: int) -> int:
     return steps
 
 
-def bare_trial(args: list[str], spec: NetworkSpec, seed: int, state: str | None,
+def bare_trial(args: list[str], spec: NetworkSpec, seed: int, continues: bool,
                offsets: dict[str, dict[str, float]]) -> int:
-    """The trial in plain libsumo calls; reset by loadState of `state` (after draining the
-    cars still driving), else by load(). `offsets`: per car, each lane's start along its
-    route, to tell where it is done."""
+    """The trial in plain libsumo calls; started where the simulation is (after draining the
+    cars still driving) if `continues`, else after load(). `offsets`: per car, each lane's
+    start along its route, to tell where it is done."""
     vehicle, simulation = libsumo.vehicle, libsumo.simulation
-    if state is not None:
+    if continues:
         while vehicle.getIDCount():
             libsumo.simulationStep()
-        simulation.loadState(state)
     else:
         libsumo.load([*args, "--seed", str(seed)])
+    start_ms = simulation.getCurrentTime()
     cars = ((AV, "av_route", spec.av), (HUMAN, "human_route", spec.human))
     for vid, route, vtype in cars:
-        vehicle.add(vid, route, typeID=f"{vid}_type", depart="0", departLane="0",
-                    departPos=repr(vtype.depart_arc), departSpeed="0")
+        vehicle.add(vid, route, typeID=f"{vid}_type", depart="now" if start_ms else "0",
+                    departLane="0", departPos=repr(vtype.depart_arc), departSpeed="0")
         vehicle.setSpeedMode(vid, 38)
         vehicle.setLaneChangeMode(vid, 0)
     vehicle.setSpeed(AV, spec.fast_speed)
@@ -74,7 +75,7 @@ def bare_trial(args: list[str], spec: NetworkSpec, seed: int, state: str | None,
     done: set[str] = set()
     steps, started = 0, False
     while len(done) < 2:
-        if not started and simulation.getTime() >= HUMAN_DELAY:
+        if not started and simulation.getCurrentTime() - start_ms >= HUMAN_DELAY * 1000:
             vehicle.setSpeed(HUMAN, HUMAN_SPEED)
             started = True
         libsumo.simulationStep()
@@ -113,7 +114,6 @@ def main() -> None:
     spec = load_network()
     world = World(spec)
     args = world.sumo_args  # the very options the world runs SUMO with
-    state = world._pristine  # the same empty state the world resets from
     offsets = {AV: world.av.offsets, HUMAN: world.human.offsets}
     times: dict[str, list[float]] = {"world": [], "bare": [], "bare_load": []}
     steps = set()
@@ -121,9 +121,9 @@ def main() -> None:
         t0 = time.perf_counter()
         steps.add(world_trial(world, k))
         t1 = time.perf_counter()
-        steps.add(bare_trial(args, spec, k, state, offsets))
+        steps.add(bare_trial(args, spec, k, True, offsets))
         t2 = time.perf_counter()
-        steps.add(bare_trial(args, spec, k, None, offsets))
+        steps.add(bare_trial(args, spec, k, False, offsets))
         t3 = time.perf_counter()
         times["world"].append(t1 - t0)
         times["bare"].append(t2 - t1)
@@ -135,7 +135,7 @@ def main() -> None:
     print(f"steps per trial      {n_steps}")
     print(f"world                {w * 1e3:.2f} ms/trial  ({1 / w:.0f} trials/s)")
     print(f"bare libsumo loop    {b * 1e3:.2f} ms/trial  ({1 / b:.0f} trials/s), same reset "
-          "(loadState of an empty state)")
+          "(continued after the cars left)")
     print(f"bare, load() reset   {bl * 1e3:.2f} ms/trial  ({1 / bl:.0f} trials/s), for reference")
     print(f"overhead             {w / b:.3f}x  (goal <= 1.5)")
     act, bare_step = mood_act_seconds(), b / n_steps

@@ -152,32 +152,33 @@ class World:
         _open_world = self
         self._events = spec.decision_positions[1:]
         self._time_limit = spec.max_trial_time - 1e-9
-        # Without background traffic nothing random reaches our two cars (sigma 0: SUMO's lane
-        # RNGs are drawn from, but the draws change no speed), so every trial can start from
-        # one saved empty state: loadState takes ~1.2 ms where load() takes ~5 ms, and gives
-        # bit-identical trials whatever the seed (tests/test_world.py).
-        # Background traffic may be random, so it reloads with each trial's own --seed.
-        self._pristine: str | None = None
-        if spec.route_file is None:
-            self._pristine = str(Path(self._tmp.name) / "empty.state.xml")
-            libsumo.simulation.saveState(self._pristine)
+        # Without background traffic a trial depends on nothing SUMO keeps between trials:
+        # nothing random reaches our two cars (sigma 0: SUMO's lane RNGs are drawn from, but
+        # the draws change no speed) and nothing depends on the clock, so once the last
+        # trial's cars have left, the next trial starts where the simulation is, its clock
+        # counted from there. That gives the same trials bit for bit as a reload with any
+        # seed (tests/test_world.py), where load() takes ~5 ms and even loadState of a saved
+        # empty state ~1.2 ms, plus slower steps after it. Background traffic may be random,
+        # so it reloads with each trial's own --seed.
+        self._continues = spec.route_file is None
+        self._start_ms = 0  # SUMO's clock (ms) when this trial started
 
     # -- trial lifecycle -------------------------------------------------------------------
 
     def reset(self, seed: int) -> Snapshot:
-        """Start a new trial from a fresh simulation state; `seed` is SUMO's --seed (it
-        matters only with background traffic, see __init__)."""
+        """Start a new trial in an empty simulation; `seed` is SUMO's --seed (it matters only
+        with background traffic, see __init__)."""
         self._check_open()
         with _sumo_errors(self.spec):
-            # loadState over vehicles still driving leaves every later car stuck at speed 0
-            # (SUMO 1.28): they are driven off first, or, if they cannot be, SUMO reloads.
-            if self._pristine is not None and self._drained():
-                libsumo.simulation.loadState(self._pristine)
-            else:
+            # the last trial's cars still in SUMO are driven off first; one that cannot leave
+            # (or background traffic) means a reload
+            if not (self._continues and self._drained()):
                 libsumo.load([*self._args, "--seed", str(int(seed))])
+            self._start_ms = libsumo.simulation.getCurrentTime()
+            depart = "now" if self._start_ms else "0"
             for car, route in ((self.av, "av_route"), (self.human, "human_route")):
                 lane = car.path.lanes[0]
-                libsumo.vehicle.add(car.vid, route, typeID=f"{car.vid}_type", depart="0",
+                libsumo.vehicle.add(car.vid, route, typeID=f"{car.vid}_type", depart=depart,
                                     departLane=lane.rsplit("_", 1)[1],
                                     departPos=repr(car.vtype.depart_arc), departSpeed="0")
                 libsumo.vehicle.setSpeedMode(car.vid, _FREE_MODE)
@@ -220,7 +221,8 @@ class World:
         except _SUMO_ERRORS as exc:
             raise NetworkError(f"{self.spec.name}: SUMO failed at t={self._time:.1f} s: "
                                f"{exc}") from None
-        self._time = libsumo.simulation.getTime()
+        # the trial's clock exactly as a fresh simulation's: SUMO counts integer ms
+        self._time = (libsumo.simulation.getCurrentTime() - self._start_ms) / 1000.0
         arrived = libsumo.simulation.getArrivedIDList()
         for car in (self.av, self.human):
             if car.done:
@@ -231,8 +233,7 @@ class World:
             else:
                 car.read()
                 if car.arc >= car.finish:  # "reached the end of the screen"
-                    # Out of the trial, but left to drive off in SUMO: a vehicle removed
-                    # mid-run leaves the next trial's cars stuck after loadState (SUMO 1.28).
+                    # Out of the trial, but left to drive off in SUMO (see _drained)
                     libsumo.vehicle.setSpeed(car.vid, car.vtype.max_speed)
                     car.done, car.finish_time = True, self._time
                     car.arc, car.speed, car.reversing = car.finish, 0.0, False
@@ -321,9 +322,13 @@ class World:
     def _drained(self) -> bool:
         """No vehicle left in SUMO. Cars of the last trial still in it (ended before their
         route's end, or cut short by a crash, the time limit or a reset) are driven off at
-        full speed first: a few dozen steps, ~0.3 ms, where a reload takes ~5 ms."""
+        full speed first: a few dozen steps, ~0.3 ms, where a reload takes ~5 ms. (A vehicle
+        removed instead leaves the next trial's cars stuck at speed 0 in SUMO 1.28.)"""
         count = libsumo.vehicle.getIDCount
-        if not count():
+        waiting = libsumo.simulation.getMinExpectedNumber()  # in the net or yet to enter it
+        if waiting > count():  # reset twice without a step between: let them enter, to
+            libsumo.simulationStep()  # leave as the others do
+        if not waiting:
             return True
         present = set(libsumo.vehicle.getIDList())
         for car in (self.av, self.human):

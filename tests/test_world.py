@@ -208,14 +208,17 @@ def test_same_seed_same_trajectory_bit_for_bit(crossing, make_world) -> None:
     assert a == b
 
 
-def test_fast_reset_equals_a_seeded_reload_and_the_seed_is_unused(crossing, make_world) -> None:
+def test_a_continued_simulation_equals_a_seeded_reload_and_the_seed_is_unused(
+        crossing, make_world) -> None:
     world = make_world(crossing)
-    a = run_trial(world, human_speed=11.0, delay=0.5, seed=1)  # reset by loadState
-    b = run_trial(world, human_speed=11.0, delay=0.5, seed=2)
-    world._pristine = None  # force the reset by load() with --seed
+    a = run_trial(world, human_speed=11.0, delay=0.5, seed=1)  # SUMO's clock at 0
+    b = run_trial(world, human_speed=11.0, delay=0.5, seed=2)  # continued from a's end
+    assert libsumo.simulation.getTime() >= 2 * b[-1].time  # SUMO's clock went on
+    world._continues = False  # force the reset by load() with --seed
     c = run_trial(world, human_speed=11.0, delay=0.5, seed=3)
     d = run_trial(world, human_speed=11.0, delay=0.5, seed=4)
     assert a == b == c == d
+    assert a[1].time == crossing.step_length  # each trial's own clock, from 0
 
 
 @pytest.mark.parametrize("cut", ["crash", "timeout"])
@@ -230,7 +233,7 @@ def test_a_trial_cut_short_is_driven_off_and_the_next_starts_clean(crossing, mak
     assert last.crashed if cut == "crash" else last.timed_out
     assert libsumo.vehicle.getIDCount() == 2  # both cars still in SUMO
     assert run_trial(world, human_speed=11.0, delay=0.5) == whole
-    assert reloads == []  # from the saved state, not a reload
+    assert reloads == []  # continued, not reloaded
 
 
 def test_a_reset_in_mid_trial_starts_a_clean_trial(crossing, make_world) -> None:
