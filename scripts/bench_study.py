@@ -3,6 +3,10 @@ models trained as the paper says, the report included), optionally side by side 
 git revision of moodcross on the same machine and load.
 
     python scripts/bench_study.py [--participants 22] [--workers 2] [--against REV] [--repeat 1]
+    python scripts/bench_study.py --sweep FILE [--workers 2] [--against REV]
+
+`--sweep FILE` times `moodcross sweep FILE` (its runs, reports and comparison) instead of one
+study; FILE must be a sweep both versions can read.
 
 `--against REV` checks REV out into a temporary git worktree (building its compiled kernel
 in place if it has one) and runs both versions' `moodcross run` in turns, old then new, each
@@ -12,7 +16,8 @@ Each run is a fresh process: its peak memory is the largest of its processes (ge
 the children), i.e. one worker's or the parent's.
 Last line: {"machine", "reference_s", "participants", "workers", "wall_s", "per_participant_s",
 "peak_rss_mb", "wall_per_reference"} and with --against also {"against", "against_wall_s",
-"against_peak_rss_mb", "speedup"}.
+"against_peak_rss_mb", "speedup"}; with --sweep, "sweep" and "runs" (its number of runs) and
+"per_run_s" in place of "participants" and "per_participant_s".
 """
 
 from __future__ import annotations
@@ -34,11 +39,13 @@ from machine import machine, reference_s  # scripts/machine.py
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def probe(tree: str, participants: int, workers: int) -> None:
-    """In this fresh process: run `moodcross run` of `tree` as a child; print wall and peak."""
+def probe(tree: str, participants: int, workers: int, sweep: str | None) -> None:
+    """In this fresh process: run `moodcross run` (or `sweep`) of `tree` as a child; print
+    wall and peak."""
     with tempfile.TemporaryDirectory() as tmp:
-        cmd = [sys.executable, "-m", "moodcross.cli", "run", "--participants",
-               str(participants), "--workers", str(workers), "--out", f"{tmp}/run", "--quiet"]
+        what = ["sweep", sweep] if sweep else ["run", "--participants", str(participants)]
+        cmd = [sys.executable, "-m", "moodcross.cli", *what, "--workers", str(workers),
+               "--out", f"{tmp}/run", "--quiet"]
         env = {**os.environ, "PYTHONPATH": tree}
         start = time.perf_counter()
         subprocess.run(cmd, cwd=tree, env=env, check=True, stdout=subprocess.DEVNULL)
@@ -47,9 +54,11 @@ def probe(tree: str, participants: int, workers: int) -> None:
     print(json.dumps({"wall_s": wall, "peak_rss_mb": peak_kb / 1024}))
 
 
-def measure(tree: Path, participants: int, workers: int) -> dict[str, float]:
+def measure(tree: Path, participants: int, workers: int, sweep: str | None
+            ) -> dict[str, float]:
     out = subprocess.run([sys.executable, __file__, "--probe", str(tree), "--participants",
-                          str(participants), "--workers", str(workers)],
+                          str(participants), "--workers", str(workers),
+                          *(["--sweep", sweep] if sweep else [])],
                          capture_output=True, text=True, check=True).stdout
     return json.loads(out.strip().splitlines()[-1])
 
@@ -78,11 +87,18 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--against", metavar="REV", help="a git revision to compare with")
     parser.add_argument("--repeat", type=int, default=1)
+    parser.add_argument("--sweep", metavar="FILE", help="time this sweep instead of a study")
     parser.add_argument("--probe", metavar="TREE", help=argparse.SUPPRESS)
     opts = parser.parse_args()
+    sweep = str(Path(opts.sweep).resolve()) if opts.sweep else None
     if opts.probe:
-        probe(opts.probe, opts.participants, opts.workers)
+        probe(opts.probe, opts.participants, opts.workers, sweep)
         return
+    runs_in_sweep = 0
+    if sweep:
+        from moodcross.sweep import load_sweep
+
+        runs_in_sweep = len(load_sweep(sweep))
     at_start = machine()
     reference = reference_s()
     trees = {"new": ROOT}
@@ -92,20 +108,26 @@ def main() -> None:
         runs: dict[str, list[dict[str, float]]] = {name: [] for name in trees}
         for _ in range(opts.repeat):
             for name, tree in trees.items():
-                r = measure(tree, opts.participants, opts.workers)
+                r = measure(tree, opts.participants, opts.workers, sweep)
                 runs[name].append(r)
                 label = opts.against if name == "old" else "this tree"
                 print(f"{label:>12}: wall {r['wall_s']:7.2f} s   peak RSS "
                       f"{r['peak_rss_mb']:6.0f} MB")
     best = {name: min(rs, key=lambda r: r["wall_s"]) for name, rs in runs.items()}
     new = best["new"]
-    result = {"machine": at_start, "reference_s": round(reference, 4),
-              "participants": opts.participants, "workers": opts.workers,
-              "wall_s": round(new["wall_s"], 2),
-              "per_participant_s": round(new["wall_s"] * opts.workers / opts.participants, 3),
-              "peak_rss_mb": round(new["peak_rss_mb"], 1),
-              "wall_per_reference": round(new["wall_s"] / reference, 1)}
-    print(f"this tree    {new['wall_s']:.2f} s with {opts.workers} worker(s) "
+    result: dict[str, object] = {"machine": at_start, "reference_s": round(reference, 4)}
+    if sweep:
+        result.update({"sweep": opts.sweep, "runs": runs_in_sweep, "workers": opts.workers,
+                       "wall_s": round(new["wall_s"], 2),
+                       "per_run_s": round(new["wall_s"] / runs_in_sweep, 2)})
+    else:
+        result.update({"participants": opts.participants, "workers": opts.workers,
+                       "wall_s": round(new["wall_s"], 2), "per_participant_s": round(
+                           new["wall_s"] * opts.workers / opts.participants, 3)})
+    result.update({"peak_rss_mb": round(new["peak_rss_mb"], 1),
+                   "wall_per_reference": round(new["wall_s"] / reference, 1)})
+    what = f"the sweep ({runs_in_sweep} runs)" if sweep else "the study"
+    print(f"this tree    {new['wall_s']:.2f} s for {what} with {opts.workers} worker(s) "
           f"({result['wall_per_reference']} x the reference workload of {reference:.3f} s)")
     if opts.against:
         old = best["old"]

@@ -16,8 +16,11 @@ import pandas as pd
 import pytest
 from matplotlib.figure import Figure
 
+from moodcross.analysis import study
 from moodcross.analysis.figures import DRAWERS, write_figures
-from moodcross.analysis.report import STATS_KEYS, write_report
+from moodcross.analysis.forked import Forked
+from moodcross.analysis.load import ReportError, load_run
+from moodcross.analysis.report import STATS_KEYS, build_stats, write_report
 from moodcross.analysis.style import FIGURE_FILES
 from moodcross.analysis.synth import SynthEffects, write_synthetic_run
 from moodcross.analysis.verdicts import NOT_REPRODUCED, NOT_TESTABLE, REPRODUCED
@@ -214,4 +217,23 @@ def test_a_figure_failing_in_the_drawing_child_is_raised_here(report_dir, tmp_pa
         monkeypatch.setitem(DRAWERS, key, draw)
     with pytest.raises(ValueError, match="broken figure in the child"):
         write_figures(stats, tmp_path / "figs", jobs=2)
+    assert not multiprocessing.active_children()
+
+
+@pytest.mark.slow
+def test_the_statistics_are_the_same_computed_in_one_process_or_two(report_dir, monkeypatch):
+    run = load_run(report_dir.parent)
+    two = build_stats(run)
+    monkeypatch.setattr(study, "can_fork", lambda: False)
+    assert json.dumps(build_stats(run)) == json.dumps(two)
+
+
+def _fails(x):
+    raise ReportError(f"bad input {x}")
+
+
+def test_a_forked_part_returns_its_value_or_raises_its_error_here():
+    assert Forked(sorted, [3, 1, 2]).result() == [1, 2, 3]
+    with pytest.raises(ReportError, match="bad input 7"):
+        Forked(_fails, 7).result()
     assert not multiprocessing.active_children()

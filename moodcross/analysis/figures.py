@@ -10,15 +10,13 @@ Colours and labels are fixed across figures (`moodcross.analysis.style`).
 from __future__ import annotations
 
 import multiprocessing as mp
-import os
-import pickle
-import signal
 from pathlib import Path
 from typing import Any
 
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from moodcross.analysis.forked import Forked, can_fork
 from moodcross.analysis.formatting import format_num
 from moodcross.analysis.style import (
     ACTIONS,
@@ -37,7 +35,6 @@ from moodcross.analysis.style import (
     note,
     pval,
 )
-from moodcross.stopping import blocked_signals
 
 
 def fig3(stats: dict[str, Any]) -> Figure:
@@ -381,61 +378,32 @@ DRAWERS = {
 def write_figures(stats: dict[str, Any], out_dir: Path, jobs: int | None = None
                   ) -> dict[str, str]:
     """Draw every figure into out_dir; returns {figure key: file name}. `jobs` processes
-    draw them (default: 2 where the machine has 2 cores and fork): the PNGs are the same
-    bytes whichever process draws them."""
+    draw them (default: 2 where there are 2 cores and fork): this one and a forked child
+    take the figures off one shared counter, heaviest first (a figure takes 0.15-0.8 s, most
+    of a report's time). The PNGs are the same bytes whichever process draws them."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    keys = list(DRAWERS)
+    order = sorted(DRAWERS, key=lambda k: -_WEIGHT.get(k, 1))
     if jobs is None:
-        jobs = 2 if _cores() > 1 and hasattr(os, "fork") else 1
-    if jobs < 2:
-        for key in keys:
-            _draw(stats, out_dir, key)
-    else:
-        _draw_in_two(stats, out_dir, keys)
+        jobs = 2 if can_fork() else 1
+    counter = mp.get_context("fork").Value("i", 0) if jobs > 1 else None
+    helper = Forked(_take, stats, out_dir, order, counter) if counter is not None else None
+    try:
+        _take(stats, out_dir, order, counter)
+    except BaseException:
+        if helper is not None:
+            helper.cancel()
+        raise
+    if helper is not None:
+        helper.result()
     return dict(FIGURE_FILES)
 
 
-def _draw(stats: dict[str, Any], out_dir: Path, key: str) -> None:
-    DRAWERS[key](stats).savefig(out_dir / FIGURE_FILES[key], dpi=DPI)
-
-
-def _cores() -> int:
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else \
-        (os.cpu_count() or 1)
-
-
-def _draw_in_two(stats: dict[str, Any], out_dir: Path, keys: list[str]) -> None:
-    """This process and one forked child take the figures off one shared counter, heaviest
-    first (a figure takes 0.15-0.8 s, most of the report's time). The child sends back the
-    first error it meets, which is raised here as if drawn here."""
-    ctx = mp.get_context("fork")
-    counter = ctx.Value("i", 0)
-    order = sorted(keys, key=lambda k: -_WEIGHT.get(k, 1))
-    receive, send = ctx.Pipe(duplex=False)
-    child = ctx.Process(target=_child, args=(stats, out_dir, order, counter, send),
-                        name="moodcross-figures", daemon=True)
-    with blocked_signals():  # born ignoring Ctrl-C: the parent decides (moodcross.stopping)
-        child.start()
-    send.close()
-    try:
-        _take(stats, out_dir, order, counter)
-        try:
-            error = receive.recv()  # the child's error, or EOFError once it closed its end
-        except EOFError:
-            error = None
-        child.join()
-    finally:
-        receive.close()
-        if child.exitcode is None:  # this process failed or was interrupted
-            child.terminate()
-            child.join()
-    if error is not None:
-        raise error
-    if child.exitcode != 0:
-        raise RuntimeError(f"the process drawing figures ended with exit code {child.exitcode}")
-
-
 def _take(stats: dict[str, Any], out_dir: Path, order: list[str], counter: Any) -> None:
+    """Draw the next figure not yet taken until none is left (`counter` None: all of them)."""
+    if counter is None:
+        for key in order:
+            _draw(stats, out_dir, key)
+        return
     while True:
         with counter.get_lock():
             i = counter.value
@@ -445,22 +413,8 @@ def _take(stats: dict[str, Any], out_dir: Path, order: list[str], counter: Any) 
         _draw(stats, out_dir, order[i])
 
 
-def _child(stats: dict[str, Any], out_dir: Path, order: list[str], counter: Any,
-           send: Any) -> None:
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    signal.pthread_sigmask(signal.SIG_UNBLOCK, (signal.SIGINT, signal.SIGTERM))
-    try:
-        _take(stats, out_dir, order, counter)
-    except BaseException as exc:  # noqa: BLE001 - every failure goes back to the parent
-        try:
-            pickle.dumps(exc)
-        except Exception:  # noqa: BLE001
-            exc = RuntimeError(f"{type(exc).__name__}: {exc}")
-        send.send(exc)
-        send.close()
-        os._exit(1)
-    send.close()
+def _draw(stats: dict[str, Any], out_dir: Path, key: str) -> None:
+    DRAWERS[key](stats).savefig(out_dir / FIGURE_FILES[key], dpi=DPI)
 
 
 # Relative drawing cost (measured once; only the order of the shared queue depends on it).
