@@ -19,6 +19,7 @@ import pytest
 
 from moodcross.cli import main
 from moodcross.stopping import RunInterrupted, StopSignals, blocked_signals, terminate
+from tests.procs import alive, children
 
 pytestmark = pytest.mark.slow  # each test stops a real multi-process run
 
@@ -28,31 +29,6 @@ TINY = "participants = 4\nblocks = 4\ntrials_per_block = 5\nexplore_blocks = 2\n
 def command(config: Path, out: Path, *extra: str) -> list[str]:
     return [sys.executable, "-m", "moodcross.cli", "run", "--config", str(config), "--out",
             str(out), "--no-report", "--workers", "2", *extra]
-
-
-def children(pid: int) -> set[int]:
-    found = set()
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
-            except OSError:
-                continue
-            if int(fields[1]) == pid:
-                found.add(int(entry.name))
-    return found
-
-
-def alive(pids: set[int]) -> set[int]:
-    left = set()
-    for pid in pids:
-        try:
-            state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-        except OSError:
-            continue
-        if state != "Z":
-            left.add(pid)
-    return left
 
 
 def tables(run_dir: Path) -> tuple[bytes, bytes]:

@@ -17,6 +17,7 @@ import pytest
 
 from moodcross.cli import main
 from moodcross.sweep import SweepError, load_sweep
+from tests.procs import alive, descendants
 
 # 2 blocks x 2 trials: one exploration block, one exploitation trial per model
 SMALL = "participants = 2\nblocks = 2\ntrials_per_block = 2\nexplore_blocks = 1\n"
@@ -230,34 +231,6 @@ def test_ray_backend_gives_the_same_runs(swept, tmp_path):
     assert _files(tmp_path / "ray" / name) == _files(out / name)
 
 
-def _descendants(pid: int) -> set[int]:
-    """Every process below `pid` (the lanes are their own process groups)."""
-    parents: dict[int, int] = {}
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                parents[int(entry.name)] = int(
-                    (entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
-            except OSError:
-                continue
-    found, frontier = set(), {pid}
-    while frontier:
-        frontier = {c for c, p in parents.items() if p in frontier} - found
-        found |= frontier
-    return found
-
-
-def _alive(pids: set[int]) -> set[int]:
-    left = set()
-    for pid in pids:
-        try:
-            if Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z":
-                left.add(pid)
-        except OSError:
-            continue
-    return left
-
-
 def _started_sweep(root: Path, out: Path) -> subprocess.Popen:
     """The module's sweep, in a session of its own, once both lanes have written a trial."""
     proc = subprocess.Popen([sys.executable, "-m", "moodcross.cli", "sweep",
@@ -278,7 +251,7 @@ def test_a_signal_stops_every_lane_and_the_rerun_is_identical(swept, tmp_path, s
     root, whole = swept
     out = tmp_path / "out"
     proc = _started_sweep(root, out)
-    below = _descendants(proc.pid)
+    below = descendants(proc.pid)
     (os.killpg if to_group else os.kill)(proc.pid, sig)  # Ctrl-C reaches the sweep's group
     proc.wait(timeout=120)
     err = proc.stderr.read()
@@ -286,7 +259,7 @@ def test_a_signal_stops_every_lane_and_the_rerun_is_identical(swept, tmp_path, s
     assert f"interrupted by {signal.Signals(sig).name}" in err and "Traceback" not in err
     assert "the same `moodcross sweep` command continues" in err.splitlines()[-1]
     time.sleep(0.2)
-    assert not _alive(below)
+    assert not alive(below)
     statuses = {json.loads((d / "manifest.json").read_text())["status"]
                 for d in out.iterdir() if (d / "manifest.json").exists()}
     assert "interrupted" in statuses and statuses <= {"interrupted", "finished"}
@@ -300,14 +273,14 @@ def test_a_signal_stops_every_lane_and_the_rerun_is_identical(swept, tmp_path, s
 def test_lanes_die_with_a_killed_sweep(swept, tmp_path):
     root, _ = swept
     proc = _started_sweep(root, tmp_path / "out")
-    below = _descendants(proc.pid)
+    below = descendants(proc.pid)
     assert len(below) >= 4  # two lanes, each with its worker
     proc.kill()
     proc.wait()
     deadline = time.monotonic() + 60  # a hang guard
-    while _alive(below) and time.monotonic() < deadline:
+    while alive(below) and time.monotonic() < deadline:
         time.sleep(0.01)
-    assert not _alive(below)
+    assert not alive(below)
 
 
 @pytest.mark.slow
