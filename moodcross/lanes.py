@@ -13,7 +13,6 @@ Lanes die with this process (PR_SET_PDEATHSIG).
 
 from __future__ import annotations
 
-import ctypes
 import multiprocessing as mp
 import os
 import signal
@@ -25,9 +24,7 @@ from multiprocessing.connection import wait
 
 from moodcross.config import RunSettings, StudyConfig
 from moodcross.errors import DISK_ERRORS, MoodcrossError, is_user_error
-from moodcross.stopping import RunInterrupted, StopSignals, blocked_signals
-
-_PR_SET_PDEATHSIG = 1
+from moodcross.stopping import RunInterrupted, StopSignals, blocked_signals, die_with_parent
 
 
 @dataclass(frozen=True)
@@ -114,13 +111,7 @@ def run_lanes(runs: Sequence[LaneRun], lanes: int, trial: Callable[[int], None],
 def _lane(run: LaneRun, messages, parent: int) -> None:
     """In the forked lane: its own process group, dying with the sweep; then the run."""
     os.setpgid(0, 0)
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
-    except (OSError, AttributeError):
-        pass
-    if os.getppid() != parent:
-        os._exit(1)
+    die_with_parent(parent)
     signal.signal(signal.SIGINT, signal.default_int_handler)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     signal.pthread_sigmask(signal.SIG_UNBLOCK, (signal.SIGINT, signal.SIGTERM))

@@ -105,14 +105,7 @@ def init_worker(parent: int, tmp_dir: str | None) -> None:
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     if hasattr(signal, "pthread_sigmask"):  # forked with them blocked (blocked_signals)
         signal.pthread_sigmask(signal.SIG_UNBLOCK, _SIGNALS)
-    if sys.platform.startswith("linux"):
-        try:
-            libc = ctypes.CDLL(None, use_errno=True)
-            libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
-        except (OSError, AttributeError):
-            pass  # the watchdog below still catches it
-    if os.getppid() != parent:  # the parent died before prctl took effect
-        os._exit(1)
+    die_with_parent(parent)  # and, where prctl is missing, the watchdog below
     threading.Thread(target=_watchdog, args=(parent,), daemon=True,
                      name="moodcross-parent-watchdog").start()
     if tmp_dir is not None:
@@ -121,6 +114,19 @@ def init_worker(parent: int, tmp_dir: str | None) -> None:
         own = os.path.join(tmp_dir, str(os.getpid()))
         os.makedirs(own, exist_ok=True)
         tempfile.tempdir = own
+
+
+def die_with_parent(parent: int) -> None:
+    """A forked child of `parent` is killed when it dies (Linux: PR_SET_PDEATHSIG), and
+    exits at once if it has died already."""
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+        except (OSError, AttributeError):
+            pass
+    if os.getppid() != parent:  # the parent died before prctl took effect
+        os._exit(1)
 
 
 def _watchdog(parent: int) -> None:

@@ -2,8 +2,8 @@
 is ~3 s of single-threaded statistics and drawing, and the machines it runs on have 2 cores.
 
 The child is a copy of this process (same libraries, same data, the same floats as here); it
-ignores Ctrl-C (this process decides, as a run's workers do) and sends back its result or the
-exception it raised, which `result()` returns or raises here.
+ignores Ctrl-C (this process decides, as a run's workers do), dies with this process, and
+sends back its result or the exception it raised, which `result()` returns or raises here.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import signal
 from collections.abc import Callable
 from typing import Any
 
-from moodcross.stopping import blocked_signals
+from moodcross.stopping import blocked_signals, die_with_parent
 
 _SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
@@ -37,7 +37,7 @@ class Forked:
     def __init__(self, fn: Callable[..., Any], *args: Any) -> None:
         ctx = mp.get_context("fork")
         self._receive, send = ctx.Pipe(duplex=False)
-        self._child = ctx.Process(target=_run, args=(send, fn, args), daemon=True,
+        self._child = ctx.Process(target=_run, args=(send, fn, args, os.getpid()), daemon=True,
                                   name=f"moodcross-{getattr(fn, '__name__', 'report')}")
         with blocked_signals():  # born ignoring Ctrl-C (see _run)
             self._child.start()
@@ -68,7 +68,8 @@ class Forked:
             self._child.join()
 
 
-def _run(send: Any, fn: Callable[..., Any], args: tuple[Any, ...]) -> None:
+def _run(send: Any, fn: Callable[..., Any], args: tuple[Any, ...], parent: int) -> None:
+    die_with_parent(parent)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     signal.pthread_sigmask(signal.SIG_UNBLOCK, _SIGNALS)
