@@ -60,7 +60,7 @@ def bare_trial(args: list[str], spec: NetworkSpec, seed: int, continues: bool,
             libsumo.simulationStep()
     else:
         libsumo.load([*args, "--seed", str(seed)])
-    start_ms = simulation.getCurrentTime()
+    start_ms = round(simulation.getTime() * 1000)
     cars = ((AV, "av_route", spec.av), (HUMAN, "human_route", spec.human))
     for vid, route, vtype in cars:
         vehicle.add(vid, route, typeID=f"{vid}_type", depart="now" if start_ms else "0",
@@ -75,7 +75,7 @@ def bare_trial(args: list[str], spec: NetworkSpec, seed: int, continues: bool,
     done: set[str] = set()
     steps, started = 0, False
     while len(done) < 2:
-        if not started and simulation.getCurrentTime() - start_ms >= HUMAN_DELAY * 1000:
+        if not started and round(simulation.getTime() * 1000) - start_ms >= HUMAN_DELAY * 1000:
             vehicle.setSpeed(HUMAN, HUMAN_SPEED)
             started = True
         libsumo.simulationStep()

@@ -95,6 +95,12 @@ class _Car:
             self.last = speed
 
 
+def _now_ms() -> int:
+    """SUMO's clock in its own integer ms (getCurrentTime() would be a 32-bit int, which a
+    long-lived env's continued simulation can pass: 2**31 ms is 25 days)."""
+    return round(libsumo.simulation.getTime() * 1000)
+
+
 _open_world: World | None = None
 _DRAIN_STEPS = 10_000  # steps the last trial's cars get to leave before a reload instead
 
@@ -174,7 +180,7 @@ class World:
             # (or background traffic) means a reload
             if not (self._continues and self._drained()):
                 libsumo.load([*self._args, "--seed", str(int(seed))])
-            self._start_ms = libsumo.simulation.getCurrentTime()
+            self._start_ms = _now_ms()
             depart = "now" if self._start_ms else "0"
             for car, route in ((self.av, "av_route"), (self.human, "human_route")):
                 lane = car.path.lanes[0]
@@ -222,7 +228,7 @@ class World:
             raise NetworkError(f"{self.spec.name}: SUMO failed at t={self._time:.1f} s: "
                                f"{exc}") from None
         # the trial's clock exactly as a fresh simulation's: SUMO counts integer ms
-        self._time = (libsumo.simulation.getCurrentTime() - self._start_ms) / 1000.0
+        self._time = (_now_ms() - self._start_ms) / 1000.0
         arrived = libsumo.simulation.getArrivedIDList()
         for car in (self.av, self.human):
             if car.done:
