@@ -31,6 +31,13 @@ from sumo_net.geometry import rectangle
 from sumo_net.spec import NetworkSpec, VehicleSpec
 
 AV, HUMAN = "av", "human"
+# What every simulation step calls, looked up once: a step is ~10 us of Python around SUMO's.
+_get_lane_id, _get_lane_position, _get_speed, _set_speed = (
+    libsumo.vehicle.getLaneID, libsumo.vehicle.getLanePosition, libsumo.vehicle.getSpeed,
+    libsumo.vehicle.setSpeed)
+_get_time, _arrived, _collisions = (libsumo.simulation.getTime,
+                                    libsumo.simulation.getArrivedIDList,
+                                    libsumo.simulation.getCollisions)
 _SUMO_ERRORS = (libsumo.TraCIException, libsumo.FatalTraCIError)
 # Speed modes: 38 = keep the vType's accel/decel, ignore right of way and red lights, so the
 # two cars can really meet on the junction; 31 = SUMO's own safe driving (the `sumo` driver).
@@ -85,20 +92,20 @@ class _Car:
     def read(self) -> None:
         vid = self.vid
         if not self.reversing:
-            self.lane = libsumo.vehicle.getLaneID(vid)
-            self.arc = self.offsets[self.lane] + libsumo.vehicle.getLanePosition(vid)
-            self.speed = libsumo.vehicle.getSpeed(vid)
+            self.lane = lane = _get_lane_id(vid)
+            self.arc = self.offsets[lane] + _get_lane_position(vid)
+            self.speed = _get_speed(vid)
 
     def set_speed(self, speed: float) -> None:
         if speed != self.last:
-            libsumo.vehicle.setSpeed(self.vid, speed)
+            _set_speed(self.vid, speed)
             self.last = speed
 
 
 def _now_ms() -> int:
     """SUMO's clock in its own integer ms (getCurrentTime() would be a 32-bit int, which a
     long-lived env's continued simulation can pass: 2**31 ms is 25 days)."""
-    return round(libsumo.simulation.getTime() * 1000)
+    return round(_get_time() * 1000)
 
 
 _open_world: World | None = None
@@ -227,30 +234,31 @@ class World:
         except _SUMO_ERRORS as exc:
             raise NetworkError(f"{self.spec.name}: SUMO failed at t={self._time:.1f} s: "
                                f"{exc}") from None
-        # the trial's clock exactly as a fresh simulation's: SUMO counts integer ms
-        self._time = (_now_ms() - self._start_ms) / 1000.0
-        arrived = libsumo.simulation.getArrivedIDList()
-        for car in (self.av, self.human):
+        # the trial's clock exactly as a fresh simulation's: SUMO counts integer ms (_now_ms)
+        self._time = time = (round(_get_time() * 1000) - self._start_ms) / 1000.0
+        arrived = _arrived()
+        av, hu = self.av, self.human
+        for car in (av, hu):
             if car.done:
                 continue
             if car.vid in arrived:
-                car.done, car.finish_time = True, self._time
+                car.done, car.finish_time = True, time
                 car.arc, car.speed, car.reversing = car.path.length, 0.0, False
             else:
                 car.read()
                 if car.arc >= car.finish:  # "reached the end of the screen"
                     # Out of the trial, but left to drive off in SUMO (see _drained)
-                    libsumo.vehicle.setSpeed(car.vid, car.vtype.max_speed)
-                    car.done, car.finish_time = True, self._time
+                    _set_speed(car.vid, car.vtype.max_speed)
+                    car.done, car.finish_time = True, time
                     car.arc, car.speed, car.reversing = car.finish, 0.0, False
         if not self._crashed:
             self._crashed = self._detect_crash()
         event = None
-        if self._next_event < len(self._events) and self.av.arc >= self._events[self._next_event]:
+        if self._next_event < len(self._events) and av.arc >= self._events[self._next_event]:
             event = DECISION_POINTS[1 + self._next_event]
             self._next_event += 1
-        self._last = self._snapshot(event)
-        return self._last
+        self._last = last = self._snapshot(event)
+        return last
 
     def close(self) -> None:
         global _open_world
@@ -353,7 +361,7 @@ class World:
         av, hu = self.av, self.human
         if av.done or hu.done:
             return False
-        for c in libsumo.simulation.getCollisions():
+        for c in _collisions():
             if {c.collider, c.victim} == {AV, HUMAN}:
                 return True
         av_d, hu_d = av.arc - av.conflict, hu.arc - hu.conflict
