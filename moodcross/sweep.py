@@ -219,23 +219,22 @@ def run_sweep(path: Path | str, out: Path, *, workers: int = 0, backend: str = "
                 for c in combos)
     # a bar on a terminal, one plain line per run in a log file
     bar = Progress(total, 0, len(combos), 0, quiet=quiet, unit="run")
-    todo: list[lanes.LaneRun] = []
     try:
+        pending = []
         for combo in combos:
-            run_dir = out / combo.name
-            if _finished(run_dir, combo.config):
+            if _finished(out / combo.name, combo.config):
                 bar.trial(combo.config.participants * combo.config.blocks
                           * combo.config.trials_per_block)
                 bar.participant_done(combo.name)
             else:
-                resume = run_dir.is_dir() and any(run_dir.iterdir())
-                todo.append(lanes.LaneRun(combo.name, combo.config, RunSettings(
-                    workers=workers, backend=backend, ray_address=ray_address, out=run_dir,
-                    resume=resume, quiet=True)))
-        count, per_lane = lanes.lane_split(base.worker_count(), len(todo))
-        if backend == "process" and count > 1 and lanes.available():
-            todo = [lanes.LaneRun(r.name, r.config, dataclasses.replace(
-                r.settings, workers=per_lane)) for r in todo]
+                pending.append(combo)
+        count, per_lane = lanes.lane_split(base.worker_count(), len(pending))
+        side_by_side = backend == "process" and count > 1 and lanes.available()
+        todo = [lanes.LaneRun(c.name, c.config, dataclasses.replace(
+            base, workers=per_lane if side_by_side else workers, out=out / c.name,
+            resume=(out / c.name).is_dir() and any((out / c.name).iterdir()), quiet=True))
+            for c in pending]
+        if side_by_side:
             lanes.run_lanes(todo, count, bar.trial, bar.participant_done)
         else:
             for run in todo:

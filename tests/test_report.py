@@ -16,7 +16,7 @@ import pandas as pd
 import pytest
 from matplotlib.figure import Figure
 
-from moodcross.analysis import study
+from moodcross.analysis import forked
 from moodcross.analysis.figures import DRAWERS, write_figures
 from moodcross.analysis.forked import Forked
 from moodcross.analysis.load import ReportError, load_run
@@ -224,7 +224,7 @@ def test_a_figure_failing_in_the_drawing_child_is_raised_here(report_dir, tmp_pa
 def test_the_statistics_are_the_same_computed_in_one_process_or_two(report_dir, monkeypatch):
     run = load_run(report_dir.parent)
     two = build_stats(run)
-    monkeypatch.setattr(study, "can_fork", lambda: False)
+    monkeypatch.setattr(forked, "can_fork", lambda: False)
     assert json.dumps(build_stats(run)) == json.dumps(two)
 
 

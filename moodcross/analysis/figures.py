@@ -16,7 +16,7 @@ from typing import Any
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from moodcross.analysis.forked import Forked, can_fork
+from moodcross.analysis.forked import alongside, can_fork
 from moodcross.analysis.formatting import format_num
 from moodcross.analysis.style import (
     ACTIONS,
@@ -385,16 +385,12 @@ def write_figures(stats: dict[str, Any], out_dir: Path, jobs: int | None = None
     order = sorted(DRAWERS, key=lambda k: -_WEIGHT.get(k, 1))
     if jobs is None:
         jobs = 2 if can_fork() else 1
-    counter = mp.get_context("fork").Value("i", 0) if jobs > 1 else None
-    helper = Forked(_take, stats, out_dir, order, counter) if counter is not None else None
-    try:
-        _take(stats, out_dir, order, counter)
-    except BaseException:
-        if helper is not None:
-            helper.cancel()
-        raise
-    if helper is not None:
-        helper.result()
+    if jobs < 2:
+        _take(stats, out_dir, order, None)
+    else:
+        counter = mp.get_context("fork").Value("i", 0)
+        alongside(lambda: _take(stats, out_dir, order, counter), _take, stats, out_dir, order,
+                  counter)
     return dict(FIGURE_FILES)
 
 

@@ -13,11 +13,12 @@ import os
 import pickle
 import signal
 from collections.abc import Callable
-from typing import Any
+from typing import Any, TypeVar
 
 from moodcross.stopping import blocked_signals, die_with_parent
 
 _SIGNALS = (signal.SIGINT, signal.SIGTERM)
+T = TypeVar("T")
 
 
 def cores() -> int:
@@ -66,6 +67,21 @@ class Forked:
         if self._child.exitcode is None:
             self._child.terminate()
             self._child.join()
+
+
+def alongside(local: Callable[[], T], remote: Callable[..., Any], *args: Any
+              ) -> tuple[T, Any]:
+    """(local(), remote(*args)): `remote` in a forked child while `local` runs here, or one
+    after the other here without a second core."""
+    if not can_fork():
+        return local(), remote(*args)
+    helper = Forked(remote, *args)
+    try:
+        mine = local()
+    except BaseException:
+        helper.cancel()
+        raise
+    return mine, helper.result()
 
 
 def _run(send: Any, fn: Callable[..., Any], args: tuple[Any, ...], parent: int) -> None:

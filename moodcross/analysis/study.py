@@ -22,7 +22,7 @@ import numpy as np
 import pandas as pd
 
 from moodcross.analysis.actions import action_frequencies, early_brake, with_mood
-from moodcross.analysis.forked import Forked, can_fork
+from moodcross.analysis.forked import alongside
 from moodcross.analysis.frames import PHASE_PAIRS, completed, exploitation
 from moodcross.analysis.load import MOODS, PHASES, ReportError, RunData
 from moodcross.analysis.participant import participant_level
@@ -238,21 +238,9 @@ def run_summary(run: RunData) -> dict[str, Any]:
 def analyse(run: RunData) -> dict[str, Any]:
     """All statistics of the report (everything in stats.json except `claims` and `figures`)."""
     # the participant-level analyses (half the time) in a second process, if there is a core
-    level = Forked(participant_level, run) if can_fork() else None
-    try:
-        stats = _analyse_pooled(run)
-    except BaseException:
-        if level is not None:
-            level.cancel()
-        raise
-    stats["participant_level"] = participant_level(run) if level is None else level.result()
-    return {key: stats[key] for key in ANALYSIS_KEYS}
-
-
-ANALYSIS_KEYS = ("run", "completion_time", "phase_tests", "mood_tests", "speed", "actions",
-                 "stopline_actions", "early_actions", "early_brake", "crashes", "power",
-                 "robustness", "learning_curve", "participant_level", "human_effect", "session",
-                 "provenance")
+    stats, level = alongside(lambda: _analyse_pooled(run), participant_level, run)
+    stats["participant_level"] = level
+    return stats
 
 
 def _analyse_pooled(run: RunData) -> dict[str, Any]:
@@ -274,6 +262,7 @@ def _analyse_pooled(run: RunData) -> dict[str, Any]:
         "power": power_analysis(trials, phases["unaware_vs_aware"]["welch_t"]),
         "robustness": robustness(trials, run.seed),
         "learning_curve": learning_curve(trials),
+        "participant_level": None,  # analyse() fills it in, computed alongside
         "human_effect": human_effect(trials),
         "session": session_length(trials, decisions),
         "provenance": provenance(run),
