@@ -3,8 +3,10 @@
 Imports torch and numpy only, never SUMO or the rest of the project: the agent sees raw
 observation vectors (``av_agent.observation`` names their fields) and integer actions.
 
-The learner, memory and targets (and with them torch) load on first use, so the env can
-take the observation's field names from ``av_agent.observation`` without importing torch.
+The learner, memory and targets load on first use, so the env can take the observation's field
+names from ``av_agent.observation`` without them; torch itself loads only for the torch
+kernel or a torch view of a learner (``LearnerPair.trainer``, ``state_dict()``, ``load()``):
+the compiled kernel trains, acts and saves checkpoints without it.
 """
 
 from __future__ import annotations

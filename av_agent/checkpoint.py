@@ -3,18 +3,18 @@
 Stored: the config, the seed, both models (the flat parameter buffer), the TD target network,
 Adam's moments and step count, the whole replay memory and both random streams' states, so a
 loaded pair gives the same Q-values *and* continues training bit-identically. Only tensors and
-plain Python values go in, so it loads with ``torch.load(weights_only=True)``.
+plain Python values go in, so it loads with ``torch.load(weights_only=True)``. It is written
+without torch (av_agent/torch_file.py): a study's workers never import it.
 """
 
 from __future__ import annotations
 
-import io
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import torch
 
+from av_agent import layout, torch_file
 from av_agent.config import AgentConfig, AgentError
 
 if TYPE_CHECKING:
@@ -24,29 +24,23 @@ FORMAT = "moodcross.av_agent.learner_pair/1"
 
 
 def save(pair: LearnerPair, path: Path) -> None:
-    t = pair.trainer
-    memory = pair.memory.state()
-    # serialised in memory, then written by Python: a full disk is then an OSError naming
-    # the file (ENOSPC), where torch's own zip writer raises a bare RuntimeError
-    buffer = io.BytesIO()
-    torch.save({
+    arrays = pair.arrays()
+    data = torch_file.dumps({
         "format": FORMAT,
         "config": pair.config.to_dict(),
         "seed": pair.seed,
-        "flat": t.flat.clone(),
-        "target_flat": pair.target_flat.clone(),
-        "exp_avg": t.exp_avg.clone(),
-        "exp_avg_sq": t.exp_avg_sq.clone(),
-        "steps": t.steps,
-        "memory": {k: (torch.from_numpy(v) if isinstance(v, np.ndarray) else v)
-                   for k, v in memory.items()},
+        **arrays,
+        "steps": pair.steps,
+        "memory": pair.memory.state(),
         "replay_rng": pair.replay_rng.bit_generator.state,
         "action_rng": pair.action_rng.bit_generator.state,
-        "state_dict": pair.state_dict(),  # for readers that only want the weights
-    }, buffer)
-    try:
+        # for readers that only want the weights
+        "state_dict": {name: np.array(a) for name, a in layout.named_layers(
+            layout.array_views(arrays["flat"], pair.config.hidden))},
+    })
+    try:  # a full disk is then an OSError naming the file (ENOSPC)
         with open(path, "wb") as fh:
-            fh.write(buffer.getbuffer())
+            fh.write(data)
     except OSError as exc:  # the error of a failed flush names no file
         raise OSError(exc.errno, exc.strerror, str(path)) from None
 
@@ -54,6 +48,8 @@ def save(pair: LearnerPair, path: Path) -> None:
 def load(cls: type[LearnerPair], path: Path) -> LearnerPair:
     """The pair saved at `path`; `AgentError` names the file of anything that is not an
     intact checkpoint (weights_only loading: a tampered file can run no code)."""
+    import torch
+
     try:
         raw: dict[str, Any] = torch.load(path, weights_only=True)
     except FileNotFoundError:
@@ -74,14 +70,12 @@ def load(cls: type[LearnerPair], path: Path) -> LearnerPair:
 
 
 def _restore(cls: type[LearnerPair], raw: dict[str, Any]) -> LearnerPair:
+    import torch
+
     pair = cls(AgentConfig.from_dict(raw["config"]), raw["seed"])
-    t = pair.trainer
-    # In-place copies: the trainer and the acting code hold views of these buffers.
-    t.flat.copy_(raw["flat"])
-    pair.target_flat.copy_(raw["target_flat"])
-    t.exp_avg.copy_(raw["exp_avg"])
-    t.exp_avg_sq.copy_(raw["exp_avg_sq"])
-    t.steps = int(raw["steps"])
+    for name, array in pair.arrays().items():  # in place: the pair trains in these
+        np.copyto(array, raw[name].numpy())
+    pair.steps = int(raw["steps"])
     pair.memory.load_state({k: (v.numpy() if isinstance(v, torch.Tensor) else v)
                             for k, v in raw["memory"].items()})
     pair.replay_rng.bit_generator.state = raw["replay_rng"]

@@ -15,7 +15,8 @@ import numpy as np
 import torch
 
 from av_agent.config import N_ACTIONS, OBS_SIZE
-from av_agent.network import N_MODELS, Params, forward, views
+from av_agent.layout import N_MODELS
+from av_agent.network import Params, forward, views
 from av_agent.observation import MUSIC
 
 BETAS = (0.9, 0.999)  # torch.optim.Adam defaults, kept
@@ -46,13 +47,15 @@ class StackedTrainer:
     """Owns the flat parameter buffer's gradient and Adam state; trains on one loaded batch."""
 
     def __init__(self, flat: torch.Tensor, hidden: int, learning_rate: float,
-                 fused: bool | None = None) -> None:
+                 fused: bool | None = None,
+                 moments: tuple[torch.Tensor, torch.Tensor] | None = None) -> None:
+        """``moments``: Adam's (exp_avg, exp_avg_sq) to carry on from; zeros if None."""
         self.flat = flat
         self.hidden = hidden
         self.learning_rate = learning_rate
         self.grad = torch.zeros_like(flat)
-        self.exp_avg = torch.zeros_like(flat)
-        self.exp_avg_sq = torch.zeros_like(flat)
+        self.exp_avg, self.exp_avg_sq = moments or (torch.zeros_like(flat),
+                                                    torch.zeros_like(flat))
         self.steps = 0
         self._step_t = torch.zeros(())
         self._fused = fused_adam_available() if fused is None else fused

@@ -20,9 +20,9 @@ from typing import NamedTuple
 import torch
 from torch import nn
 
-from av_agent.config import MODELS, N_ACTIONS, OBS_SIZE, UNAWARE_INPUTS, AgentError
-
-N_MODELS = len(MODELS)
+from av_agent.config import N_ACTIONS, OBS_SIZE, UNAWARE_INPUTS
+from av_agent import layout
+from av_agent.layout import n_params, shapes
 
 
 class Params(NamedTuple):
@@ -35,15 +35,6 @@ class Params(NamedTuple):
     b3: torch.Tensor  # (2, 1, 3)
 
 
-def shapes(hidden: int) -> list[tuple[int, ...]]:
-    m, h = N_MODELS, hidden
-    return [(m, OBS_SIZE + 1, h), (m, h, h), (m, 1, h), (m, h, N_ACTIONS), (m, 1, N_ACTIONS)]
-
-
-def n_params(hidden: int) -> int:
-    return sum(math.prod(s) for s in shapes(hidden))
-
-
 def views(flat: torch.Tensor, hidden: int) -> Params:
     out, offset = [], 0
     for shape in shapes(hidden):
@@ -51,13 +42,6 @@ def views(flat: torch.Tensor, hidden: int) -> Params:
         out.append(flat[offset:offset + size].view(shape))
         offset += size
     return Params(*out)
-
-
-def model_index(model: str) -> int:
-    try:
-        return MODELS.index(model)
-    except ValueError:
-        raise AgentError(f"unknown model {model!r}; available: {', '.join(MODELS)}") from None
 
 
 def init_flat(hidden: int, generator: torch.Generator, shared: bool) -> torch.Tensor:
@@ -100,7 +84,7 @@ def to_sequential(p: Params, k: int) -> nn.Sequential:
     linears = [nn.Linear(n_in, hidden), nn.Linear(hidden, hidden), nn.Linear(hidden, N_ACTIONS)]
     net = nn.Sequential(linears[0], nn.ReLU(), linears[1], nn.ReLU(), linears[2])
     with torch.no_grad():
-        for layer, (w, b) in zip(linears, _layers(p, k), strict=True):
+        for layer, (w, b) in zip(linears, layout.layers(p, k), strict=True):
             layer.weight.copy_(w.T)
             layer.bias.copy_(b)
     return net
@@ -108,14 +92,4 @@ def to_sequential(p: Params, k: int) -> nn.Sequential:
 
 def state_dict(p: Params) -> dict[str, torch.Tensor]:
     """Both models in ``nn.Sequential`` naming, e.g. ``aware.0.weight`` (out, in); copies."""
-    out = {}
-    for k, model in enumerate(MODELS):
-        for layer, (w, b) in zip((0, 2, 4), _layers(p, k), strict=True):
-            out[f"{model}.{layer}.weight"] = w.T.clone()
-            out[f"{model}.{layer}.bias"] = b.clone()
-    return out
-
-
-def _layers(p: Params, k: int) -> list[tuple[torch.Tensor, torch.Tensor]]:
-    n_in = UNAWARE_INPUTS if k == 0 else OBS_SIZE
-    return [(p.w1[k, :n_in], p.w1[k, OBS_SIZE]), (p.w2[k], p.b2[k, 0]), (p.w3[k], p.b3[k, 0])]
+    return {name: t.clone() for name, t in layout.named_layers(p)}

@@ -24,9 +24,10 @@ import math
 from typing import TYPE_CHECKING
 
 import numpy as np
-import torch
 
 if TYPE_CHECKING:
+    import torch
+
     from av_agent.memory import Batch
 
 

@@ -95,9 +95,10 @@ def run_participant(config: StudyConfig, participant: int, sink: Sink,
     env)` is called before each trial (moodcross.resim attaches step listeners with it);
     `last_trial` stops after that recorded trial (a re-simulation needs no more); `spec`
     and `driver`, the study's network and driver factory if already resolved."""
-    import torch
+    if config.agent.kernel == "torch":  # the compiled kernel needs no torch at all
+        import torch
 
-    torch.set_num_threads(1)  # bit-identical training needs one thread per process
+        torch.set_num_threads(1)  # bit-identical training needs one thread per process
     plan = None
     env = None
     try:

@@ -2,6 +2,7 @@
 importing it or building a learner leaves torch's thread count alone; the benchmark runs."""
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -21,6 +22,33 @@ def test_av_agent_imports_nothing_of_the_project_and_leaves_threads_alone() -> N
     assert out[0] == "True"
     loaded = {name.split(".")[0] for name in out[1].split()}
     assert not loaded & set(FORBIDDEN), loaded & set(FORBIDDEN)
+
+
+def test_the_compiled_kernel_learns_acts_and_saves_without_torch(tmp_path) -> None:
+    code = ("import sys, numpy as np, av_agent; "
+            "pair = av_agent.LearnerPair(av_agent.AgentConfig(), 0); "
+            "[pair.add_trial(np.ones((3, 9), np.float32), np.array([0, 1, 2]), -5.0) "
+            "for _ in range(5)]; pair.train(); "
+            "pair.greedy(np.ones(9, np.float32), 'aware'); "
+            f"pair.save({str(tmp_path / 'agent.pt')!r}); print('torch' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, cwd=ROOT).stdout
+    assert out.strip() == "False"
+
+
+def test_a_study_imports_torch_in_no_process(tmp_path) -> None:
+    """Neither the command nor its workers (the import log covers every process)."""
+    run = subprocess.run(
+        [sys.executable, "-c", "from moodcross.cli import main; raise SystemExit(main())",
+         "run", "--participants", "2", "--workers", "2", "--out", str(tmp_path / "run"),
+         "--quiet", "--no-report"], capture_output=True, text=True, cwd=tmp_path,
+        env={**os.environ, "PYTHONPROFILEIMPORTTIME": "1"})
+    assert run.returncode == 0, run.stderr[-2000:]
+    imported = {line.rsplit("|", 1)[-1].strip() for line in run.stderr.splitlines()
+                if line.startswith("import time:")}
+    assert {"av_agent.memory", "libsumo"} <= imported  # the log holds the workers' imports
+    assert not {name for name in imported if name.split(".")[0] == "torch"}
+    assert len(list((tmp_path / "run" / "checkpoints").glob("p*.pt"))) == 2
 
 
 @pytest.mark.slow
