@@ -20,8 +20,8 @@ from typing import NamedTuple
 import torch
 from torch import nn
 
-from av_agent.config import N_ACTIONS, OBS_SIZE, UNAWARE_INPUTS
 from av_agent import layout
+from av_agent.config import N_ACTIONS, OBS_SIZE, UNAWARE_INPUTS
 from av_agent.layout import n_params, shapes
 
 
