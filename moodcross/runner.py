@@ -243,7 +243,7 @@ def timeout_warning(av_share: float, human_share: float, limit: float) -> str | 
 
 def _run_participants(config: StudyConfig, settings: RunSettings, run_dir: Path,
                       stop: StopSignals, advance: Callable[[int], None] | None,
-                      checked: CheckedStudy, on_tail: Callable[[], None] | None = None
+                      checked: CheckedStudy, on_forked: Callable[[], None] | None = None
                       ) -> None:
     per_participant = config.blocks * config.trials_per_block
     pending = [p for p in range(config.participants)
@@ -262,7 +262,7 @@ def _run_participants(config: StudyConfig, settings: RunSettings, run_dir: Path,
         else:
             workers = max(1, min(settings.worker_count(), len(pending) or 1))
             failures = run_processes(config, pending, run_dir, workers, progress, stop,
-                                     checked, on_tail)
+                                     checked, on_forked)
     finally:
         progress.close()
         stop.raise_now = True
@@ -286,8 +286,9 @@ def _run_participants(config: StudyConfig, settings: RunSettings, run_dir: Path,
 class _Warm:
     """A module imported in a thread of its own once the workers are forked (a fork while
     another thread imports could leave a worker holding a held import lock): the report's
-    statistics and plotting libraries (~1.5 s) load while the last participants run on the
-    cores they leave idle, instead of before the first one."""
+    statistics and plotting libraries (~2 s of CPU) load while the participants run. Started
+    at the last participants instead, it mostly ran after them: both workers tend to finish
+    together, so the report waited ~2 s for it with a core idle."""
 
     def __init__(self, module: str) -> None:
         self.module = module

@@ -84,9 +84,9 @@ def _resolved(checked: CheckedStudy | None) -> dict[str, object]:
 
 def run_processes(config: StudyConfig, pending: Sequence[int], run_dir: Path, workers: int,
                   progress: Progress, stop: StopSignals, checked: CheckedStudy,
-                  on_tail: Callable[[], None] | None = None) -> list[Failure]:
-    """Run the pending participants over `workers` forked processes; `on_tail` is called once,
-    here, when fewer participants are left than workers (a core is about to go idle)."""
+                  on_forked: Callable[[], None] | None = None) -> list[Failure]:
+    """Run the pending participants over `workers` forked processes; `on_forked` is called
+    once, here, when every worker is forked (this process may start threads from then on)."""
     # fork starts workers in milliseconds and this process holds no simulation or threads
     # yet; elsewhere spawn is the safe default.
     ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
@@ -112,13 +112,12 @@ def run_processes(config: StudyConfig, pending: Sequence[int], run_dir: Path, wo
     with blocked_signals():
         futures: dict[Future, int] = {
             pool.submit(participant_job, config, p, str(run_dir), checked): p for p in pending}
+    if on_forked is not None:
+        on_forked()
     remaining = set(futures)
     try:
         while remaining and stop.signum is None:
             done, remaining = wait(remaining, timeout=0.1, return_when=FIRST_COMPLETED)
-            if on_tail is not None and len(remaining) < workers:
-                on_tail()
-                on_tail = None
             drain()
             for future in sorted(done, key=futures.__getitem__):
                 p = futures[future]
