@@ -6,6 +6,7 @@ import json
 import multiprocessing
 import os
 import re
+import shutil
 import subprocess
 import sys
 import time
@@ -16,11 +17,11 @@ import pandas as pd
 import pytest
 from matplotlib.figure import Figure
 
-from moodcross.analysis import forked
+from moodcross.analysis import forked, report
 from moodcross.analysis.figures import DRAWERS, write_figures
 from moodcross.analysis.forked import Forked
 from moodcross.analysis.load import ReportError, load_run
-from moodcross.analysis.report import STATS_KEYS, build_stats, write_report
+from moodcross.analysis.report import STATS_KEYS, build_stats, write_report, write_report_files
 from moodcross.analysis.style import FIGURE_FILES
 from moodcross.analysis.synth import SynthEffects, write_synthetic_run
 from moodcross.analysis.verdicts import NOT_REPRODUCED, NOT_TESTABLE, REPRODUCED
@@ -226,6 +227,23 @@ def test_the_statistics_are_the_same_computed_in_one_process_or_two(report_dir, 
     two = build_stats(run)
     monkeypatch.setattr(forked, "can_fork", lambda: False)
     assert json.dumps(build_stats(run)) == json.dumps(two)
+
+
+@pytest.mark.slow
+def test_the_report_is_the_same_made_in_parts_on_two_cores_or_in_one_process(
+        report_dir, tmp_path, monkeypatch):
+    """write_report overlaps its statistics and figures over processes; built the plain way
+    (all statistics, then all figures, in this process) it writes the same bytes."""
+    run = load_run(report_dir.parent)
+    monkeypatch.setattr(forked, "can_fork", lambda: False)
+    monkeypatch.setattr(report, "can_fork", lambda: False)
+    plain = write_report_files(build_stats(run), tmp_path / "plain")
+    files = {p.name: p.read_bytes() for p in report_dir.iterdir()}
+    assert set(files) == EXPECTED_FIGURES | {"stats.json", "report.md"}
+    assert files == {p.name: p.read_bytes() for p in plain.iterdir()}
+    shutil.rmtree(report_dir)
+    again = write_report(report_dir.parent)  # in parts, in this one process
+    assert files == {p.name: p.read_bytes() for p in again.iterdir()}
 
 
 def _fails(x):

@@ -10,6 +10,7 @@ Colours and labels are fixed across figures (`moodcross.analysis.style`).
 from __future__ import annotations
 
 import multiprocessing as mp
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -375,14 +376,20 @@ DRAWERS = {
 }
 
 
-def write_figures(stats: dict[str, Any], out_dir: Path, jobs: int | None = None
-                  ) -> dict[str, str]:
-    """Draw every figure into out_dir; returns {figure key: file name}. `jobs` processes
-    draw them (default: 2 where there are 2 cores and fork): this one and a forked child
-    take the figures off one shared counter, heaviest first (a figure takes 0.15-0.8 s, most
-    of a report's time). The PNGs are the same bytes whichever process draws them."""
+#: The figures drawn from the participant-level statistics alone, and those drawn without them.
+LEVEL_FIGURES = ("participant_gains",)
+POOLED_FIGURES = tuple(k for k in DRAWERS if k not in LEVEL_FIGURES)
+
+
+def write_figures(stats: dict[str, Any], out_dir: Path, jobs: int | None = None,
+                  keys: Sequence[str] | None = None) -> dict[str, str]:
+    """Draw every figure (or those of `keys`) into out_dir; returns {figure key: file name}
+    of all. `jobs` processes draw them (default: 2 where there are 2 cores and fork): this
+    one and a forked child take the figures off one shared counter, heaviest first (a figure
+    takes 0.15-0.8 s, most of a report's time). The PNGs are the same bytes whichever process
+    draws them."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    order = sorted(DRAWERS, key=lambda k: -_WEIGHT.get(k, 1))
+    order = sorted(DRAWERS if keys is None else keys, key=lambda k: -_WEIGHT.get(k, 1))
     if jobs is None:
         jobs = 2 if can_fork() else 1
     if jobs < 2:

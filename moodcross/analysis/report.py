@@ -18,10 +18,12 @@ from typing import Any
 import numpy as np
 
 from moodcross.analysis.claims import claims
-from moodcross.analysis.figures import FIGURE_FILES, write_figures
+from moodcross.analysis.figures import FIGURE_FILES, LEVEL_FIGURES, POOLED_FIGURES, write_figures
+from moodcross.analysis.forked import Forked, can_fork
 from moodcross.analysis.load import ReportError, RunData, load_run
 from moodcross.analysis.markdown import render
-from moodcross.analysis.study import analyse, summary_table
+from moodcross.analysis.participant import participant_level
+from moodcross.analysis.study import analyse, analyse_pooled, summary_table
 
 __all__ = ["STATS_KEYS", "ReportError", "build_stats", "summary_table", "write_report"]
 
@@ -54,7 +56,11 @@ STATS_KEYS = (
 
 def build_stats(run: RunData) -> dict[str, Any]:
     """Everything the report shows, as one JSON-ready dict with the keys `STATS_KEYS`."""
-    stats: dict[str, Any] = {"schema": SCHEMA, **analyse(run)}
+    return _complete(analyse(run))
+
+
+def _complete(analysis: dict[str, Any]) -> dict[str, Any]:
+    stats: dict[str, Any] = {"schema": SCHEMA, **analysis}
     stats["claims"] = claims(stats)
     stats["figures"] = dict(FIGURE_FILES)
     return {key: jsonable(stats[key]) for key in STATS_KEYS}
@@ -79,15 +85,40 @@ def write_report(run_dir: Path) -> Path:
     """Write RUN_DIR/report/ (figures, report.md, stats.json) and return that directory.
 
     Raises `ReportError` naming the file and column if a record table is missing or malformed.
+    On two cores, a forked child computes the participant-level statistics and draws their
+    figure while this process computes the pooled ones, then draws the pooled figures with a
+    second child: the cores stay busy, where statistics first and figures after left one
+    waiting at each step. Same stats.json and the same PNG bytes either way.
     """
     run = load_run(Path(run_dir))
-    return write_report_files(build_stats(run), run.run_dir / "report")
+    out = run.run_dir / "report"
+    out.mkdir(parents=True, exist_ok=True)
+    level_part = Forked(_participant_part, run, out) if can_fork() else None
+    try:
+        pooled = analyse_pooled(run)
+        write_figures(jsonable(pooled), out, keys=POOLED_FIGURES)
+        level = level_part.result() if level_part is not None else _participant_part(run, out)
+    except BaseException:
+        if level_part is not None:
+            level_part.cancel()
+        raise
+    return _write_tables(_complete({**pooled, "participant_level": level}), out)
+
+
+def _participant_part(run: RunData, out: Path) -> dict[str, Any]:
+    level = participant_level(run)
+    write_figures({"participant_level": jsonable(level)}, out, keys=LEVEL_FIGURES, jobs=1)
+    return level
 
 
 def write_report_files(stats: dict[str, Any], out: Path) -> Path:
     """Figures, stats.json and report.md of already computed statistics into `out`."""
     out.mkdir(parents=True, exist_ok=True)
     write_figures(stats, out)
+    return _write_tables(stats, out)
+
+
+def _write_tables(stats: dict[str, Any], out: Path) -> Path:
     (out / "stats.json").write_text(
         json.dumps(stats, indent=2, allow_nan=False) + "\n", encoding="utf-8"
     )

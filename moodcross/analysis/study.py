@@ -238,12 +238,13 @@ def run_summary(run: RunData) -> dict[str, Any]:
 def analyse(run: RunData) -> dict[str, Any]:
     """All statistics of the report (everything in stats.json except `claims` and `figures`)."""
     # the participant-level analyses (half the time) in a second process, if there is a core
-    stats, level = alongside(lambda: _analyse_pooled(run), participant_level, run)
+    stats, level = alongside(lambda: analyse_pooled(run), participant_level, run)
     stats["participant_level"] = level
     return stats
 
 
-def _analyse_pooled(run: RunData) -> dict[str, Any]:
+def analyse_pooled(run: RunData) -> dict[str, Any]:
+    """`analyse` without the participant-level analyses (its `participant_level` is None)."""
     trials, decisions = run.trials, run.decisions
     phases = phase_tests(trials)
     return {
