@@ -335,9 +335,10 @@ class World:
 
     def _drained(self) -> bool:
         """No vehicle left in SUMO. Cars of the last trial still in it (ended before their
-        route's end, or cut short by a crash, the time limit or a reset) are driven off at
-        full speed first: a few dozen steps, ~0.3 ms, where a reload takes ~5 ms. (A vehicle
-        removed instead leaves the next trial's cars stuck at speed 0 in SUMO 1.28.)"""
+        route's end, or cut short by a crash, the time limit or a reset) are moved to their
+        route's end at full speed first, and leave in one step (~10 us, where driving there
+        took ~35 steps a trial and a reload ~5 ms). (A vehicle removed instead leaves the next
+        trial's cars stuck at speed 0 in SUMO 1.28.)"""
         count = libsumo.vehicle.getIDCount
         waiting = libsumo.simulation.getMinExpectedNumber()  # in the net or yet to enter it
         if waiting > count():  # reset twice without a step between: let them enter, to
@@ -349,6 +350,11 @@ class World:
             if car.vid in present:
                 libsumo.vehicle.setSpeedMode(car.vid, _FREE_MODE)
                 libsumo.vehicle.setSpeed(car.vid, car.vtype.max_speed)
+                lane, pos = car.path.locate(car.path.length - 0.01)
+                try:  # to its route's end: it leaves in the next step
+                    libsumo.vehicle.moveTo(car.vid, lane, pos)
+                except libsumo.TraCIException:
+                    pass  # then it drives there
         for _ in range(_DRAIN_STEPS):
             libsumo.simulationStep()
             if not count():

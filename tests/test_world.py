@@ -232,6 +232,10 @@ def test_a_trial_cut_short_is_driven_off_and_the_next_starts_clean(crossing, mak
     last = run_trial(world, human_speed=13.5)[-1]
     assert last.crashed if cut == "crash" else last.timed_out
     assert libsumo.vehicle.getIDCount() == 2  # both cars still in SUMO
+    ended = libsumo.simulation.getTime()
+    world.reset(0)
+    # moved to their routes' ends, they left in one step
+    assert round((libsumo.simulation.getTime() - ended) / spec.step_length) == 1
     assert run_trial(world, human_speed=11.0, delay=0.5) == whole
     assert reloads == []  # continued, not reloaded
 
