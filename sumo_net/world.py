@@ -39,6 +39,7 @@ _get_time, _arrived, _collisions = (libsumo.simulation.getTime,
                                     libsumo.simulation.getArrivedIDList,
                                     libsumo.simulation.getCollisions)
 _SUMO_ERRORS = (libsumo.TraCIException, libsumo.FatalTraCIError)
+_FORWARD, _isfinite = CommandKind.FORWARD, math.isfinite
 # Speed modes: 38 = keep the vType's accel/decel, ignore right of way and red lights, so the
 # two cars can really meet on the junction; 31 = SUMO's own safe driving (the `sumo` driver).
 _FREE_MODE, _SUMO_MODE = 38, 31
@@ -67,7 +68,8 @@ class Snapshot(NamedTuple):
 
 
 class _Car:
-    """Bookkeeping for one of our two cars; SUMO is asked only for lane, position and speed."""
+    """Bookkeeping for one of our two cars; SUMO is asked only for lane, position and speed
+    (by World.step)."""
 
     __slots__ = ("vid", "vtype", "path", "conflict", "offsets", "limits", "arc", "speed",
                  "done", "finish_time", "reversing", "mode", "last", "lane", "finish")
@@ -88,13 +90,6 @@ class _Car:
         self.mode = _FREE_MODE
         self.last: object = None  # the last speed command sent, to skip repeats
         self.lane = self.path.lanes[0]
-
-    def read(self) -> None:
-        vid = self.vid
-        if not self.reversing:
-            self.lane = lane = _get_lane_id(vid)
-            self.arc = self.offsets[lane] + _get_lane_position(vid)
-            self.speed = _get_speed(vid)
 
     def set_speed(self, speed: float) -> None:
         if speed != self.last:
@@ -216,41 +211,53 @@ class World:
     def human_view(self) -> DriverView:
         """What the human driver perceives now (from the last snapshot)."""
         av, hu, snap = self.av, self.human, self._last
+        # positional, in the field order (time, dt, own_distance, own_speed, other_distance,
+        # other_speed, route_length, route_position, stopline_distance, clear_distance,
+        # other_crossed, other_finished, speed_limit): ~1 us less a step than keywords
         return DriverView(
-            time=snap.time, dt=self.dt, own_distance=snap.human_pos, own_speed=hu.speed,
-            other_distance=snap.av_pos, other_speed=av.speed,
-            route_length=hu.path.length, route_position=hu.arc,
-            stopline_distance=self.spec.human_stopline - hu.conflict,
-            clear_distance=self._clear[1],
-            other_crossed=av.done or snap.av_pos > self._clear[0], other_finished=av.done,
-            speed_limit=hu.limits[hu.lane])
+            snap.time, self.dt, snap.human_pos, hu.speed, snap.av_pos, av.speed,
+            hu.path.length, hu.arc, self.spec.human_stopline - hu.conflict, self._clear[1],
+            av.done or snap.av_pos > self._clear[0], av.done, hu.limits[hu.lane])
 
     def step(self, human: DriverCommand) -> Snapshot:
         """Apply the human's command, advance one simulation step, report the new state."""
-        if not self.human.done:
-            self._apply_human(human)
+        av, hu = self.av, self.human
+        if not hu.done:
+            # the usual command, a finite forward speed in free mode, without a call (a step
+            # is ~15 us, ~8 of them SUMO's)
+            if (type(human) is DriverCommand and human.kind is _FORWARD
+                    and hu.mode == _FREE_MODE and _isfinite(speed := human.speed)):
+                hu.reversing = False
+                if speed != hu.last:
+                    _set_speed(hu.vid, speed)
+                    hu.last = speed
+            else:
+                self._apply_human(human)
         try:
             libsumo.simulationStep()
         except _SUMO_ERRORS as exc:
             raise NetworkError(f"{self.spec.name}: SUMO failed at t={self._time:.1f} s: "
                                f"{exc}") from None
-        # the trial's clock exactly as a fresh simulation's: SUMO counts integer ms
-        self._time = time = (_now_ms() - self._start_ms) / 1000.0
+        # the trial's clock exactly as a fresh simulation's: SUMO counts integer ms (_now_ms)
+        self._time = time = (round(_get_time() * 1000) - self._start_ms) / 1000.0
         arrived = _arrived()
-        av, hu = self.av, self.human
         for car in (av, hu):
             if car.done:
                 continue
-            if car.vid in arrived:
+            vid = car.vid
+            if vid in arrived:
                 car.done, car.finish_time = True, time
                 car.arc, car.speed, car.reversing = car.path.length, 0.0, False
-            else:
-                car.read()
-                if car.arc >= car.finish:  # "reached the end of the screen"
-                    # Out of the trial, but left to drive off in SUMO (see _drained)
-                    _set_speed(car.vid, car.vtype.max_speed)
-                    car.done, car.finish_time = True, time
-                    car.arc, car.speed, car.reversing = car.finish, 0.0, False
+                continue
+            if not car.reversing:  # (reversing, the world moves the car itself)
+                car.lane = lane = _get_lane_id(vid)
+                car.arc = car.offsets[lane] + _get_lane_position(vid)
+                car.speed = _get_speed(vid)
+            if car.arc >= car.finish:  # "reached the end of the screen"
+                # Out of the trial, but left to drive off in SUMO (see _drained)
+                _set_speed(vid, car.vtype.max_speed)
+                car.done, car.finish_time = True, time
+                car.arc, car.speed, car.reversing = car.finish, 0.0, False
         if not self._crashed:
             self._crashed = self._detect_crash()
         event = None

@@ -251,6 +251,26 @@ def test_a_reset_in_mid_trial_starts_a_clean_trial(crossing, make_world) -> None
     assert run_trial(world, human_speed=11.0, delay=0.5) == whole
 
 
+def test_the_human_view_names_each_value_right(crossing, make_world) -> None:
+    world = make_world(crossing)
+    snap = world.reset(0)
+    world.set_av_target(FAST)
+    for _ in range(40):
+        snap = world.step(DriverCommand.forward(7.0))
+    view = world.human_view()
+    spec, hu = crossing, world.human
+    assert (view.time, view.dt, view.own_distance, view.own_speed) == (
+        snap.time, spec.step_length, snap.human_pos, snap.human_speed)
+    assert (view.other_distance, view.other_speed) == (snap.av_pos, snap.av_speed)
+    assert (view.route_length, view.route_position) == (spec.human_path.length, hu.arc)
+    assert view.stopline_distance == spec.human_stopline - spec.human_conflict
+    assert view.clear_distance == spec.human.length + spec.av.width / 2
+    assert view.other_crossed == (snap.av_pos > spec.av.length + spec.human.width / 2)
+    assert view.other_finished is False
+    assert view.speed_limit == spec.human_path.speeds[spec.human_path.lanes.index(hu.lane)]
+    assert 0 < view.own_speed <= 7.0 and view.own_distance < 0
+
+
 def test_a_second_world_in_one_process_raises(crossing, make_world) -> None:
     make_world(crossing)
     with pytest.raises(NetworkError, match="already open in this process"):
