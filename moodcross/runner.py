@@ -16,7 +16,6 @@ one is asked for), `report_failed`, `failed` or `interrupted` (with the command 
 
 from __future__ import annotations
 
-import importlib
 import os
 import platform
 import shlex
@@ -170,7 +169,7 @@ def _execute(config: StudyConfig, settings: RunSettings, out: Path,
                 cwd=os.getcwd(), commit=_commit(), versions=versions(), inputs=inputs,
                 junction_control=spec.junction_control, network_warnings=list(spec.warnings))
             stop.on_abort = lambda: end("interrupted", resume=resume_command(run_dir))
-            warm = _Warm("moodcross.analysis.report") if report else None
+            warm = _Warm() if report else None
             _run_participants(config, settings, run_dir, stop, progress, checked,
                               None if warm is None else warm.start)
             merge_parts(run_dir, config.participants)
@@ -284,25 +283,30 @@ def _run_participants(config: StudyConfig, settings: RunSettings, run_dir: Path,
 
 
 class _Warm:
-    """A module imported in a thread of its own once the workers are forked (a fork while
-    another thread imports could leave a worker holding a held import lock): the report's
+    """The report's libraries imported in a thread of its own once the workers are forked (a
+    fork while another thread imports could leave a worker holding a held import lock): the
     statistics and plotting libraries (~2 s of CPU) load while the participants run. Started
     at the last participants instead, it mostly ran after them: both workers tend to finish
     together, so the report waited ~2 s for it with a core idle."""
 
-    def __init__(self, module: str) -> None:
-        self.module = module
+    def __init__(self) -> None:
         self._thread: threading.Thread | None = None
 
     def start(self) -> None:
         if self._thread is None:
-            self._thread = threading.Thread(target=importlib.import_module, args=(self.module,),
+            self._thread = threading.Thread(target=_load_report_libraries,
                                             name="moodcross-import")
             self._thread.start()
 
     def join(self) -> None:
         if self._thread is not None:
             self._thread.join()
+
+
+def _load_report_libraries() -> None:
+    from moodcross.analysis.report import warm_up
+
+    warm_up()
 
 
 def _write_report(run_dir: Path, end) -> None:

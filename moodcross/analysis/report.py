@@ -93,6 +93,7 @@ def write_report(run_dir: Path) -> Path:
     run = load_run(Path(run_dir))
     out = run.run_dir / "report"
     out.mkdir(parents=True, exist_ok=True)
+    warm_up()  # once here, not in each process
     level_part = Forked(_participant_part, run, out) if can_fork() else None
     try:
         pooled = analyse_pooled(run)
@@ -103,6 +104,13 @@ def write_report(run_dir: Path) -> Path:
             level_part.cancel()
         raise
     return _write_tables(_complete({**pooled, "participant_level": level}), out)
+
+
+def warm_up() -> None:
+    """Import the libraries the statistics load on first use (statsmodels' formulas and
+    power, ~0.2-0.4 s), so that `moodcross run` can load them while participants run."""
+    import statsmodels.formula.api  # noqa: F401
+    import statsmodels.stats.power  # noqa: F401
 
 
 def _participant_part(run: RunData, out: Path) -> dict[str, Any]:
