@@ -177,11 +177,12 @@ class World:
         """Start a new trial in an empty simulation; `seed` is SUMO's --seed (it matters only
         with background traffic, see __init__)."""
         self._check_open()
-        with _sumo_errors(self.spec):
+        with _sumo_errors(self.spec, capture=False):
             # the last trial's cars still in SUMO are driven off first; one that cannot leave
             # (or background traffic) means a reload
             if not (self._continues and self._drained()):
-                libsumo.load([*self._args, "--seed", str(int(seed))])
+                with _sumo_errors(self.spec):
+                    libsumo.load([*self._args, "--seed", str(int(seed))])
             self._start_ms = _now_ms()
             depart = "now" if self._start_ms else "0"
             for car, route in ((self.av, "av_route"), (self.human, "human_route")):
@@ -477,9 +478,16 @@ def additional_xml(spec: NetworkSpec) -> str:
 
 
 @contextmanager
-def _sumo_errors(spec: NetworkSpec) -> Iterator[None]:
-    """Turn SUMO's start/load failures into a NetworkError carrying SUMO's own reason, which
-    libsumo writes only to file descriptor 2."""
+def _sumo_errors(spec: NetworkSpec, capture: bool = True) -> Iterator[None]:
+    """Turn SUMO's failures into a NetworkError carrying SUMO's own reason. Start and load
+    write it only to file descriptor 2, so `capture` reads it from there (a temporary file,
+    ~50 us); the other calls put it in the exception."""
+    if not capture:
+        try:
+            yield
+        except _SUMO_ERRORS as exc:
+            raise _refused(spec, str(exc) or type(exc).__name__) from None
+        return
     captured = tempfile.TemporaryFile()
     saved = os.dup(2)
     os.dup2(captured.fileno(), 2)
@@ -490,10 +498,13 @@ def _sumo_errors(spec: NetworkSpec) -> Iterator[None]:
         captured.seek(0)
         lines = [ln.strip() for ln in captured.read().decode(errors="replace").splitlines()]
         reasons = [ln.removeprefix("Error: ") for ln in lines if ln.startswith("Error:")]
-        reason = "; ".join(reasons) or str(exc) or type(exc).__name__
-        files = spec.net_file.name + (f" + {spec.route_file.name}" if spec.route_file else "")
-        raise NetworkError(f"{files}: SUMO refused the network: {reason}") from None
+        raise _refused(spec, "; ".join(reasons) or str(exc) or type(exc).__name__) from None
     finally:
         os.dup2(saved, 2)
         os.close(saved)
         captured.close()
+
+
+def _refused(spec: NetworkSpec, reason: str) -> NetworkError:
+    files = spec.net_file.name + (f" + {spec.route_file.name}" if spec.route_file else "")
+    return NetworkError(f"{files}: SUMO refused the network: {reason}")
