@@ -8,8 +8,8 @@ All three run the same SUMO options, the same two cars with the same fixed comma
 human forward at 12 m/s after 2 s, so no crash) and read the same values every step (lane,
 lane position and speed of each car, arrivals, collisions). A car is done where the world
 ends it (its spec's `finish`, else its route's end); the cars left driving in SUMO are
-drained before the next reset, as the world does. Runs are interleaved so that machine noise
-hits both alike.
+moved to their routes' ends before the next reset, as the world does. Runs are interleaved
+so that machine noise hits both alike.
 
     python scripts/bench_world.py [--trials 300]
 
@@ -56,6 +56,10 @@ def bare_trial(args: list[str], spec: NetworkSpec, seed: int, continues: bool,
     start along its route, to tell where it is done."""
     vehicle, simulation = libsumo.vehicle, libsumo.simulation
     if continues:
+        present = set(vehicle.getIDList())
+        for vid, path in ((AV, spec.av_path), (HUMAN, spec.human_path)):
+            if vid in present:  # to its route's end, to leave in one step, as in the world
+                vehicle.moveTo(vid, *path.locate(path.length - 0.01))
         while vehicle.getIDCount():
             libsumo.simulationStep()
     else:
