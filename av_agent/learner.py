@@ -64,7 +64,8 @@ class LearnerPair:
         self.memory = TrialMemory(config.obs_scale, config.gamma)
         self._scale = np.asarray(config.obs_scale, np.float32)
         self._trainer: StackedTrainer | None = None
-        self._torch_views: dict[str, object] = {}
+        self._target_tensor: torch.Tensor | None = None  # torch views, made on first use
+        self._target_params: Params | None = None
         if config.kernel == "compiled":
             self._flat = init_params(config.hidden, init_seed, config.shared_init)
             self._exp_avg, self._exp_avg_sq = np.zeros_like(self._flat), np.zeros_like(self._flat)
@@ -119,19 +120,19 @@ class LearnerPair:
     @property
     def target_flat(self) -> torch.Tensor:
         """The target network's flat buffer, as a torch tensor over the same memory."""
-        if "flat" not in self._torch_views:
+        if self._target_tensor is None:
             import torch
 
-            self._torch_views["flat"] = torch.from_numpy(self._target)
-        return self._torch_views["flat"]  # type: ignore[return-value]
+            self._target_tensor = torch.from_numpy(self._target)
+        return self._target_tensor
 
     @property
     def target_params(self) -> Params:
-        if "params" not in self._torch_views:
+        if self._target_params is None:
             from av_agent.network import views
 
-            self._torch_views["params"] = views(self.target_flat, self.config.hidden)
-        return self._torch_views["params"]  # type: ignore[return-value]
+            self._target_params = views(self.target_flat, self.config.hidden)
+        return self._target_params
 
     @property
     def last_loss(self) -> torch.Tensor:
