@@ -178,7 +178,7 @@ class World:
         with background traffic, see __init__)."""
         self._check_open()
         with _sumo_errors(self.spec, capture=False):
-            # the last trial's cars still in SUMO are driven off first; one that cannot leave
+            # the last trial's cars still in SUMO are moved off first; one that cannot leave
             # (or background traffic) means a reload
             if not (self._continues and self._drained()):
                 with _sumo_errors(self.spec):
@@ -255,7 +255,7 @@ class World:
                 car.arc = car.offsets[lane] + _get_lane_position(vid)
                 car.speed = _get_speed(vid)
             if car.arc >= car.finish:  # "reached the end of the screen"
-                # Out of the trial, but left to drive off in SUMO (see _drained)
+                # Out of the trial, left in SUMO until the next reset moves it off (_drained)
                 _set_speed(vid, car.vtype.max_speed)
                 car.done, car.finish_time = True, time
                 car.arc, car.speed, car.reversing = car.finish, 0.0, False
