@@ -239,8 +239,8 @@ class World:
         except _SUMO_ERRORS as exc:
             raise NetworkError(f"{self.spec.name}: SUMO failed at t={self._time:.1f} s: "
                                f"{exc}") from None
-        # the trial's clock exactly as a fresh simulation's: SUMO counts integer ms (_now_ms)
-        self._time = time = (round(_get_time() * 1000) - self._start_ms) / 1000.0
+        # the trial's clock exactly as a fresh simulation's: SUMO counts integer ms
+        self._time = time = (_now_ms() - self._start_ms) / 1000.0
         arrived = _arrived()
         for car in (av, hu):
             if car.done:

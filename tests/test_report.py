@@ -17,7 +17,7 @@ import pandas as pd
 import pytest
 from matplotlib.figure import Figure
 
-from moodcross.analysis import forked, report
+from moodcross.analysis import figures, forked
 from moodcross.analysis.figures import DRAWERS, write_figures
 from moodcross.analysis.forked import Forked
 from moodcross.analysis.load import ReportError, load_run
@@ -236,7 +236,7 @@ def test_the_report_is_the_same_made_in_parts_on_two_cores_or_in_one_process(
     (all statistics, then all figures, in this process) it writes the same bytes."""
     run = load_run(report_dir.parent)
     monkeypatch.setattr(forked, "can_fork", lambda: False)
-    monkeypatch.setattr(report, "can_fork", lambda: False)
+    monkeypatch.setattr(figures, "can_fork", lambda: False)
     plain = write_report_files(build_stats(run), tmp_path / "plain")
     files = {p.name: p.read_bytes() for p in report_dir.iterdir()}
     assert set(files) == EXPECTED_FIGURES | {"stats.json", "report.md"}

@@ -19,7 +19,7 @@ import numpy as np
 
 from moodcross.analysis.claims import claims
 from moodcross.analysis.figures import FIGURE_FILES, LEVEL_FIGURES, POOLED_FIGURES, write_figures
-from moodcross.analysis.forked import Forked, can_fork
+from moodcross.analysis.forked import alongside
 from moodcross.analysis.load import ReportError, RunData, load_run
 from moodcross.analysis.markdown import render
 from moodcross.analysis.participant import participant_level
@@ -94,15 +94,7 @@ def write_report(run_dir: Path) -> Path:
     out = run.run_dir / "report"
     out.mkdir(parents=True, exist_ok=True)
     warm_up()  # once here, not in each process
-    level_part = Forked(_participant_part, run, out) if can_fork() else None
-    try:
-        pooled = analyse_pooled(run)
-        write_figures(jsonable(pooled), out, keys=POOLED_FIGURES)
-        level = level_part.result() if level_part is not None else _participant_part(run, out)
-    except BaseException:
-        if level_part is not None:
-            level_part.cancel()
-        raise
+    pooled, level = alongside(lambda: _pooled_part(run, out), _participant_part, run, out)
     return _write_tables(_complete({**pooled, "participant_level": level}), out)
 
 
@@ -111,6 +103,12 @@ def warm_up() -> None:
     power, ~0.2-0.4 s), so that `moodcross run` can load them while participants run."""
     import statsmodels.formula.api  # noqa: F401
     import statsmodels.stats.power  # noqa: F401
+
+
+def _pooled_part(run: RunData, out: Path) -> dict[str, Any]:
+    pooled = analyse_pooled(run)
+    write_figures(jsonable(pooled), out, keys=POOLED_FIGURES)
+    return pooled
 
 
 def _participant_part(run: RunData, out: Path) -> dict[str, Any]:
